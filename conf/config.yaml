@@ -18,6 +18,7 @@ pipeline: ???   # pp | sr_pp | mmt_sr | mmt_seg | fjl | ours   (hr_seg and sr_pr
 seg: ???        # deeplab | sam | dformer
 
 seed: 0
+zoo: null       # the baseline-zoo entry this run is (set by `python -m ulrzoo.zoo run` and the sweeps)
 num_classes: 14
 ignore_index: 255
 count_background: true   # the authors' evaluator counts class 0 (background) as a class
@@ -26,6 +27,15 @@ optim:
   lr: 1.0e-4
   betas: [0.9, 0.999]
   weight_decay: 0.0
+
+weights:                  # pretrained files (python -m ulrzoo.weights lists what a run needs)
+  dir: ${paths.weights_dir}
+  search_caches: true     # also look in the torch hub / Hugging Face caches (offline); false: weights.dir only
+  allow_random: ${scale.allow_random_weights}   # missing file: random init + one warning (true) or an error (false)
+
+metrics:                  # local backbone weights of the test image metrics (null when not found: metric skipped)
+  lpips_weights: ${ulrzoo_weight:alexnet}
+  fid_weights: ${ulrzoo_weight:fid_inception}
 
 checkpoint:
   every_n_train_steps: null   # also save last.ckpt every N steps (resume mid-epoch); null = end of each epoch
@@ -49,6 +59,7 @@ hydra:
       override_dirname:
         kv_sep: "="
         item_sep: ","
-        exclude_keys: [+pipeline, pipeline, +seg, seg, scale, seed, retrain, stage.retrain, trainer,
+        exclude_keys: [+pipeline, pipeline, +seg, seg, scale, seed, zoo, retrain, stage.retrain, trainer,
                        trainer.devices, trainer.precision, trainer.accelerator, logger, paths.output_dir,
-                       paths.cache_dir, logger.wandb.enabled, logger.wandb.mode, logger.tensorboard]
+                       paths.cache_dir, paths.weights_dir, weights.dir, weights.search_caches, logger.wandb.enabled,
+                       logger.wandb.mode, logger.tensorboard]

@@ -25,6 +25,7 @@ def tiny(tmp_path, batch_size: int = 2) -> list[str]:
         "disc.base_channels=8", "disc.num_layers=2",
         "logger.wandb.enabled=false", "trainer.enable_progress_bar=false",
         f"paths.cache_dir={tmp_path}/cache", f"paths.output_dir={tmp_path}/out",
+        f"paths.weights_dir={tmp_path}/weights", "weights.search_caches=false",  # the developer's caches stay out
     ]
 
 

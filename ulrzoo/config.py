@@ -41,8 +41,21 @@ def _if(condition, then, otherwise):
     return then if condition in (True, "true", "True", 1) else otherwise
 
 
+def _weight(key, *, _root_):
+    """`${ulrzoo_weight:KEY}`: the local path of a pretrained file (see ulrzoo.weights)."""
+    from ulrzoo.weights import resolve_weight_path  # lazy: ulrzoo.weights imports this module
+
+    return resolve_weight_path(key, _root_)
+
+
+def _weight_key(key):
+    """`${ulrzoo_weight_key:KEY}`: KEY itself (ulrzoo.weights uses it to read which file a config asks for)."""
+    return key
+
+
 def register_resolvers() -> None:
-    for name, fn in (("ulrzoo_div", _div), ("ulrzoo_tag", _tag), ("ulrzoo_if", _if)):
+    for name, fn in (("ulrzoo_div", _div), ("ulrzoo_tag", _tag), ("ulrzoo_if", _if), ("ulrzoo_weight", _weight),
+                     ("ulrzoo_weight_key", _weight_key)):
         if not OmegaConf.has_resolver(name):
             OmegaConf.register_new_resolver(name, fn)
 
@@ -129,3 +142,6 @@ def validate(cfg: DictConfig) -> None:
         scale = int(cfg.scale.hr) // int(cfg.scale.sr_in)
         if scale & (scale - 1):
             raise ConfigError(f"scale.hr/scale.sr_in = {scale} must be a power of two for the RRDB generator")
+    from ulrzoo.weights import check_weights  # last: only a config that can run needs its files
+
+    check_weights(cfg)

@@ -55,6 +55,7 @@ class ULRPipeline(L.LightningModule):
         disc: discriminator, RGB (num_classes=0) or segmentation-aware; None for non-GAN recipes.
         afe: frozen feature extractor for the feature / perceptual terms; None when unused.
         use_depth: pass the depth frame of each sample to the segmenter (RGB-D backbones, data.depth=true).
+        test_metric_args: extra TestMetrics arguments (lpips_weights, fid_weights: local backbone files).
     """
 
     def __init__(
@@ -73,6 +74,7 @@ class ULRPipeline(L.LightningModule):
         weight_decay: float = 0.0,
         grid_rows: int = 4,
         use_depth: bool = False,
+        test_metric_args: dict | None = None,
     ) -> None:
         super().__init__()
         self.sr, self.seg, self.disc, self.afe = sr, seg, disc, afe
@@ -97,10 +99,11 @@ class ULRPipeline(L.LightningModule):
         self.scores_sr = not isinstance(sr, nn.Identity)
         self.val_seg = SegMetrics(**metric_args)
         self.val_psnr = PeakSignalNoiseRatio(data_range=1.0, dim=(1, 2, 3), reduction="elementwise_mean")
-        self.test_metrics = TestMetrics(**metric_args, score_images=self.scores_sr)
+        self.test_metrics = TestMetrics(**metric_args, score_images=self.scores_sr, **(test_metric_args or {}))
         self.test_results: dict = {}
         self._grid_batch: dict | None = None
         self.last_grid: np.ndarray | None = None
+        self.last_samples: dict | None = None   # the tensors behind last_grid (lr, sr, pred, gt, names)
         self.train()  # puts the frozen parts in eval mode from the start
 
     # ---- the deployable path: only the LR image goes in -------------------------------------------
@@ -228,17 +231,21 @@ class ULRPipeline(L.LightningModule):
         have = 0 if self._grid_batch is None else self._grid_batch["lr"].shape[0]
         if have >= self.grid_rows or pred is None:
             return
+        n = self.grid_rows - have
         take = {"lr": batch["lr"], "sr": sr_img.clamp(0, 1), "pred": pred, "gt": batch["label"]}
-        take = {k: v[: self.grid_rows - have].detach().cpu() for k, v in take.items()}
+        take = {k: v[:n].detach().cpu() for k, v in take.items()}
+        names = list(batch.get("name", [f"#{have + i}" for i in range(len(take["lr"]))]))[:n]
         if self._grid_batch is None:
-            self._grid_batch = take
+            self._grid_batch = {**take, "names": names}
         else:
-            self._grid_batch = {k: torch.cat([self._grid_batch[k], take[k]]) for k in take}
+            self._grid_batch = {k: self._grid_batch[k] + names if k == "names" else torch.cat([self._grid_batch[k], take[k]])
+                                for k in self._grid_batch}
 
     def _render_grid(self, title: str) -> np.ndarray | None:
         if self._grid_batch is None:
             return None
         g, self._grid_batch = self._grid_batch, None
+        self.last_samples = g
         return qualitative_grid(g["lr"], g["sr"], g["pred"], g["gt"], max_rows=self.grid_rows,
                                 ignore_index=self.ignore_index, title=title)
 

@@ -1,12 +1,19 @@
-"""Run an ulrzoo inference checkpoint on images, folders or videos: 16x16 RGB in, semantic map out.
+"""Run an ulrzoo model on images, folders or videos: ULR (16x16) RGB in, semantic map out.
 
     python -m ulrzoo.predict ckpt=PATH input=IMG|DIR|VIDEO out=DIR [save_sr=true] [save_logits=true]
                              [save_lr=true] [device=auto|cpu|cuda]
 
-Per image (or video frame `<stem>_f000123`) it writes `<name>_pred.png` (uint8 class ids at the output
-size), `<name>_vis.png` (colourised prediction with a legend of the classes present), and on request
-`<name>_sr.npy` / `<name>_logits.npy` (raw float32 SR image and logits) and `<name>_lr.png` (the 16x16
-input the networks saw). It prints one timing line per image (`<name>: 123.4 ms`).
+`ckpt` is a finished run's folder or its `weights.pt` (any pipeline x backbone ulrzoo trained), or the
+authors' checkpoint converted by `python -m ulrzoo.convert ulr2ss`. Per image (or video frame
+`<stem>_f000123`) it writes `<name>_pred.png` (uint8 class ids at the output size), `<name>_vis.png`
+(colourised prediction with a legend of the classes present), and on request `<name>_sr.npy` /
+`<name>_logits.npy` (raw float32 SR image and logits) and `<name>_lr.png` (the ULR input the networks
+saw). It prints one timing line per image (`<name>: 123.4 ms`).
+
+Input handling. A native ULR image (16x16, as a ULR camera delivers it) is used as it is. Any other image
+is reduced the way the model was trained: for a run's model, its centre square crop (resized to the run's
+HR size when it is another size) goes through the run's own degradation, stored in weights.pt; for the
+authors' checkpoint, their PIL chain below.
 
 Privacy by construction: the high-resolution input is read only to be reduced to the 16x16 ULR image
 and is never written or logged. The only images written are that ULR image (optional), the optional SR
@@ -36,9 +43,10 @@ import torch
 from PIL import Image, ImageDraw
 from torch import nn
 
-from ulrzoo.convert import INFERENCE_FORMAT, build_seg, build_sr
+from ulrzoo.checkpoint import CheckpointFormatError, LoadedModel, load_checkpoint
 from ulrzoo.data.classes import CLASS_NAMES, PALETTE, colorize
-from ulrzoo.io import atomic_write_bytes, safe_torch_load
+from ulrzoo.data.degrade import resize
+from ulrzoo.io import atomic_write_bytes
 from ulrzoo.viz import save_image_atomic
 
 __all__ = [
@@ -47,6 +55,7 @@ __all__ = [
     "Predictor",
     "load_predictor",
     "prepare_pil",
+    "prepare_run",
     "render_vis",
     "iter_inputs",
     "write_outputs",
@@ -101,30 +110,62 @@ def prepare_pil(image: Image.Image | np.ndarray, lr_size: int = 16, sr_in: int =
     return np.array(lr, dtype=np.uint8), gen_input
 
 
+def prepare_run(image: Image.Image | np.ndarray, model: LoadedModel) -> tuple[np.ndarray, torch.Tensor]:
+    """A run's own chain: (ULR image uint8 (h, w, 3), (1, 3, h, w) float network input in [0, 1]).
+
+    A native ULR image (the run's LR size) is used as it is. Any other image becomes the run's HR view
+    the way the data were prepared: the centre square crop, resized (PIL bicubic) to the HR size when it
+    is not that size already; then the run's own degradation (method, LR size, 8-bit quantization).
+    """
+    img = _to_rgb_pil(image)
+    if img.size == (model.lr_size, model.lr_size):
+        lr = torch.from_numpy(np.array(img, dtype=np.uint8)).permute(2, 0, 1).float().div(255)
+    else:
+        side = min(img.size)
+        left, top = (img.width - side) // 2, (img.height - side) // 2
+        img = img.crop((left, top, left + side, top + side))
+        if side != model.hr_size:
+            img = img.resize((model.hr_size, model.hr_size), Image.BICUBIC)
+        hr = torch.from_numpy(np.array(img, dtype=np.uint8)).permute(2, 0, 1).float().div(255)
+        del img  # the HR image goes no further than its degradation
+        lr = model.degradation(hr)
+    lr_u8 = (lr.clamp(0, 1) * 255).round().to(torch.uint8).permute(1, 2, 0).numpy()
+    return lr_u8, lr.unsqueeze(0)
+
+
 @dataclass
 class Predictor:
-    """SR generator + segmenter with their preprocessing; `predict` maps one RGB image to its maps."""
+    """A loaded model with its preprocessing; `predict` maps one RGB image to its maps."""
 
-    sr: nn.Module
-    seg: nn.Module
-    degradation: Mapping[str, Any]
+    model: LoadedModel
     device: torch.device
+
+    @property
+    def degradation(self) -> Mapping[str, Any]:
+        return self.model.pil if self.model.chain == "pil" else {"lr_size": self.model.lr_size,
+                                                                  "degradation": repr(self.model.degradation)}
 
     def predict(self, image: Image.Image | np.ndarray) -> dict[str, np.ndarray]:
         """One image -> dict(pred uint8 (H, W), sr float32 (3, H, W), logits float32 (C, H, W),
-        lr uint8 (16, 16, 3), gen_input float32 (3, sr_in, sr_in)); H = W = the output size (384)."""
-        d = self.degradation
-        lr, gen_input = prepare_pil(image, int(d["lr_size"]), int(d["sr_in"]), int(d["hr"]))
+        lr uint8 (h, w, 3), gen_input float32 (3, h', w') (what the SR network saw)); H = W = the output size."""
+        m = self.model
+        if m.chain == "pil":
+            d = m.pil
+            lr, net_input = prepare_pil(image, int(d["lr_size"]), int(d["sr_in"]), int(d["hr"]))
+        else:
+            lr, net_input = prepare_run(image, m)
+            if m.sr_in is not None and tuple(net_input.shape[-2:]) != (m.sr_in, m.sr_in):
+                net_input = resize(net_input, m.sr_in, "bicubic")  # as ULRPipeline.super_resolve does
         with torch.inference_mode():
-            sr = self.sr(gen_input.to(self.device))
-            logits = self.seg(sr)
+            sr = m.sr(net_input.to(self.device))
+            logits = m.seg(sr)
             pred = logits.argmax(dim=1)
         return {
             "pred": pred[0].to(torch.uint8).cpu().numpy(),
             "sr": sr[0].float().cpu().numpy(),
             "logits": logits[0].float().cpu().numpy(),
             "lr": lr,
-            "gen_input": gen_input[0].numpy(),
+            "gen_input": net_input[0].numpy(),
         }
 
 
@@ -138,34 +179,17 @@ def _resolve_device(device: str | torch.device) -> torch.device:
 
 
 def load_predictor(ckpt: str | Path, device: str | torch.device = "cpu") -> Predictor:
-    """Load an `ulrzoo-inference-1` checkpoint (weights-only) into a ready, eval-mode Predictor."""
-    path = Path(ckpt)
-    obj = safe_torch_load(path)
-    if not isinstance(obj, Mapping) or obj.get("format") != INFERENCE_FORMAT:
-        hint = ""
-        if isinstance(obj, Mapping) and "gen_state_dict" in obj:
-            hint = (" It looks like the authors' raw joint checkpoint: convert it first with "
-                    f"`python -m ulrzoo.convert ulr2ss {path} OUT.pt`.")
-        found = obj.get("format") if isinstance(obj, Mapping) else type(obj).__name__
-        raise ValueError(f"predict: {path} is not an {INFERENCE_FORMAT} checkpoint (format: {found!r}).{hint}")
-    if obj.get("seg") != "deeplab":
-        raise ValueError(f"predict: {path} has seg={obj.get('seg')!r}; this predictor runs seg='deeplab' only")
-    degradation = dict(obj["degradation"])
-    if degradation.get("chain") != "pil":
-        raise ValueError(f"predict: {path} has degradation chain {degradation.get('chain')!r}; only 'pil' "
-                         "(the authors' PIL bicubic chain) is supported")
-    models = {}
-    for part, build, args in (("sr", build_sr, obj["sr"]), ("seg", build_seg, obj["seg_args"])):
-        model = build(args)
-        try:
-            model.load_state_dict(obj["weights"][part], strict=True)
-        except RuntimeError as err:
-            raise ValueError(
-                f"predict: the {part!r} weights in {path} do not fit its own arguments {args}: {err}"
-            ) from err
-        models[part] = model
+    """Load a model file (a run's weights.pt or folder, or a converted inference checkpoint) into a Predictor."""
+    try:
+        model = load_checkpoint(ckpt)
+    except CheckpointFormatError as err:
+        raise ValueError(f"predict: {err}") from err
+    if model.seg is None:
+        raise ValueError(f"predict: {model.path} is an SR-only model ({model.pipeline}); predict needs a segmenter")
     device = _resolve_device(device)
-    return Predictor(models["sr"].to(device).eval(), models["seg"].to(device).eval(), degradation, device)
+    model.sr.to(device)
+    model.seg.to(device)
+    return Predictor(model, device)
 
 
 _SWATCH, _ROW, _ENTRY_W = 12, 18, 128

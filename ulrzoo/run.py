@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import lightning as L
+import numpy as np
 import torch
 from hydra.utils import instantiate
 from lightning.pytorch.callbacks import ModelCheckpoint
@@ -19,28 +20,18 @@ from torch import nn
 
 from ulrzoo import __version__
 from ulrzoo.callbacks import AtomicCheckpointIO, GridLogger, LabelledProgressBar
+from ulrzoo.checkpoint import build_sr_part, instantiate_part, run_identity, run_weights_file
 from ulrzoo.config import validate
 from ulrzoo.data.classes import CLASS_NAMES
 from ulrzoo.io import atomic_torch_save, atomic_write_bytes, atomic_write_json, atomic_write_text, safe_torch_load
 from ulrzoo.loggers import finish_wandb, make_loggers
 from ulrzoo.metrics.efficiency import count_parameters, flops_per_image, time_inference
 from ulrzoo.metrics.semantic import SegMetrics
-from ulrzoo.models.sr import BicubicUpsampler
 from ulrzoo.pipeline import Recipe, ULRPipeline
 from ulrzoo.stages import STAGE_FOR_PART, StageRecord, ensure_stage
 from ulrzoo.summary import format_summary
 
-# Config keys that describe a part to the framework, not constructor arguments.
-META_KEYS = ("name", "rgb_only", "unavailable", "in_size")
-
-
-def build(node: DictConfig | None):
-    if node is None:
-        return None
-    spec = OmegaConf.to_container(node, resolve=True)
-    for key in META_KEYS:
-        spec.pop(key, None)
-    return instantiate(spec)
+build = instantiate_part  # a config part -> its object, without the framework-only keys
 
 
 def _load_part(part: nn.Module, name: str, record: StageRecord) -> None:
@@ -67,15 +58,9 @@ def resolve_stages(cfg: DictConfig, overrides: list[str]) -> dict[str, StageReco
 
 def build_module(cfg: DictConfig, stages: dict[str, StageRecord]) -> ULRPipeline:
     p = cfg.pipeline
-    sr_in = None
-    if p.sr_from == "identity":
-        sr = nn.Identity()
-    elif p.sr_from == "bicubic":
-        sr = BicubicUpsampler(out_size=int(cfg.scale.hr))
-    else:
-        sr, sr_in = build(cfg.sr), int(cfg.sr.in_size)
-        if p.sr_from == "stage":
-            _load_part(sr, "sr", stages["sr"])
+    sr, sr_in = build_sr_part(cfg)
+    if p.sr_from == "stage":
+        _load_part(sr, "sr", stages["sr"])
     seg = None if p.seg_from == "none" else build(cfg.seg)
     if p.seg_from == "stage":
         _load_part(seg, "seg", stages["seg"])
@@ -89,6 +74,7 @@ def build_module(cfg: DictConfig, stages: dict[str, StageRecord]) -> ULRPipeline
         count_background=bool(cfg.count_background), lr=float(cfg.optim.lr), betas=tuple(cfg.optim.betas),
         weight_decay=float(cfg.optim.weight_decay), grid_rows=int(cfg.grid_rows),
         use_depth=bool(cfg.data.get("depth", False)) and seg is not None,
+        test_metric_args=dict(lpips_weights=cfg.metrics.lpips_weights, fid_weights=cfg.metrics.fid_weights),
     )
 
 
@@ -117,6 +103,27 @@ def location_prior_scores(cfg: DictConfig, datamodule) -> dict:
         metric.update(prior.expand_as(label), label)
     m = metric.compute()
     return {k: m[k] for k in ("mIoU", "mAcc", "per_class_iou", "pixel_acc")}
+
+
+def _save_samples(samples: dict | None, path: Path, with_sr: bool) -> str | None:
+    """The first test images as uint8 arrays (names, lr, sr, pred, label): what the report's qualitative grid shows.
+
+    ``sr`` is left out when the pipeline has no SR step (the HR stage segments the HR image itself)."""
+    if samples is None:
+        return None
+    import io
+
+    def u8(image: torch.Tensor):
+        return (image.float().clamp(0, 1) * 255).round().to(torch.uint8).numpy()
+
+    arrays = {"names": np.asarray(samples["names"], dtype=str), "lr": u8(samples["lr"]),
+              "pred": samples["pred"].to(torch.uint8).numpy(), "label": samples["gt"].clamp(0, 255).to(torch.uint8).numpy()}
+    if with_sr:
+        arrays["sr"] = u8(samples["sr"])
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    atomic_write_bytes(path, buf.getvalue())
+    return str(path)
 
 
 def _save_grid(grid, path: Path) -> str | None:
@@ -198,12 +205,11 @@ def execute(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = 
 
         if not trainer.is_global_zero:
             return {"test": test}
-        weights_path = atomic_torch_save(run_dir / "weights.pt", module.export_weights())
+        weights_path = atomic_torch_save(run_dir / "weights.pt",
+                                        run_weights_file(module.export_weights(), cfg, overrides))
         cost = efficiency(module, datamodule, trainer.strategy.root_device)
         results = {
-            "run": {"pipeline": p.name, "seg": cfg.seg.name, "scale": cfg.scale.name, "seed": int(cfg.seed),
-                    "is_stage": bool(p.is_stage), "dir": str(run_dir), "overrides": list(overrides or []),
-                    "ulrzoo_version": __version__},
+            "run": {**run_identity(cfg, overrides), "dir": str(run_dir), "ulrzoo_version": __version__},
             "test": test,
             "val": {"monitor": module.recipe.monitor,
                     "best": None if ckpt.best_model_score is None else float(ckpt.best_model_score)},
@@ -213,6 +219,7 @@ def execute(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = 
             "params": cost.pop("params"),
             "efficiency": cost,
             "qualitative": _save_grid(module.last_grid, run_dir / "qualitative.png"),
+            "samples": _save_samples(module.last_samples, run_dir / "samples.npz", module.scores_sr),
             "wall_seconds": {"stages": round(t_stages, 2), "fit": round(t_fit, 2), "test": round(t_test, 2),
                              "total": round(time.perf_counter() - t_start, 2)},
         }

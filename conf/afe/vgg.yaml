@@ -2,5 +2,5 @@
 _target_: ulrzoo.models.afe.VGGFeatures
 arch: ${scale.vgg.arch}
 layer: ${scale.vgg.layer}
-weights: null        # local torchvision vgg19-dcbb9e9d.pth; null = random init
-allow_random: true
+weights: ${ulrzoo_weight:${scale.vgg.arch}}   # torchvision vgg19-dcbb9e9d.pth / vgg11-8a719046.pth
+allow_random: ${weights.allow_random}

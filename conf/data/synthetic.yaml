@@ -1,5 +1,6 @@
 # The embedded dataset: procedurally rendered indoor scenes with the paper's 14 classes.
 # Split sizes default to a tenth of the paper's SUN RGB-D split (9000/668/667).
+name: synthetic
 _target_: ulrzoo.data.datamodule.ULRDataModule
 dataset:
   _target_: ulrzoo.data.synthetic.SyntheticScenes

@@ -1,5 +1,6 @@
 # Every setting of the paper (reference.md section 1).
 name: paper
+allow_random_weights: false   # every pretrained file must be there (python -m ulrzoo.weights scale=paper ...)
 hr: 384
 sr_in: 96           # the authors feed the generator the 16x16 image bicubic-upsampled to 96x96
 batch_size: 16
@@ -8,11 +9,13 @@ limit_train_batches: null
 limit_val_batches: null
 rrdb: {num_block: 23, num_feat: 64, growth: 32}
 resnet_depth: 101
-vit: {variant: vit_b, embed_dim: null, depth: null, num_heads: null, global_attn_indexes: null, window_size: 14}
-dformer: {variant: large, depths: null}   # the paper does not name the variant; see conf/seg/dformer.yaml
+vit: {variant: vit_b, embed_dim: null, depth: null, num_heads: null, global_attn_indexes: null, window_size: 14,
+      pretrained: "sam_${.variant}"}   # weights key of the official checkpoint
+dformer: {variant: large, depths: null, pretrained: "dformer_${.variant}"}   # the paper does not name the variant; see conf/seg/dformer.yaml
 vgg: {arch: vgg19, layer: conv5_4}   # ESRGAN's perceptual layer
 agglomerative:      # RADIOv2.5-g, loaded from a local clone + checkpoint (nothing downloads)
   _target_: ulrzoo.models.afe.RadioFeatures
-  repo_dir: ${paths.weights_dir}/RADIO
-  checkpoint: ${paths.weights_dir}/radio_v2.5-g.pth.tar
+  repo_dir: ${ulrzoo_weight:radio_repo}
+  checkpoint: ${ulrzoo_weight:${.version}}
   version: radio_v2.5-g
+  allow_random: ${weights.allow_random}

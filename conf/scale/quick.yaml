@@ -1,5 +1,6 @@
 # CPU-sized: every code path of the paper scale, with smaller sizes and shorter training.
 name: quick
+allow_random_weights: true    # a missing pretrained file: random init and one warning per run
 hr: 64              # HR image / output segmentation size
 sr_in: 16           # SR network input (the 16x16 LR image bicubic-upsampled to this size)
 batch_size: 8
@@ -8,11 +9,12 @@ limit_train_batches: 40     # batches per epoch (null = the whole train split)
 limit_val_batches: null
 rrdb: {num_block: 2, num_feat: 32, growth: 16}
 resnet_depth: 18
-vit: {variant: vit_b, embed_dim: 96, depth: 2, num_heads: 2, global_attn_indexes: [1], window_size: 4}
-dformer: {variant: tiny, depths: [1, 1, 2, 1]}
+vit: {variant: vit_b, embed_dim: 96, depth: 2, num_heads: 2, global_attn_indexes: [1], window_size: 4,
+      pretrained: null}   # custom-size ViT: no published checkpoint fits, random init by design
+dformer: {variant: tiny, depths: [1, 1, 2, 1], pretrained: null}   # custom depths: random init by design
 vgg: {arch: vgg11, layer: conv4_2}
 agglomerative:      # the foundation-model feature extractor of `ours` (AFE)
   _target_: ulrzoo.models.afe.TimmFeatures
   model_name: resnet10t
-  weights: null
-  allow_random: true
+  weights: ${ulrzoo_weight:timm_${.model_name}}
+  allow_random: ${weights.allow_random}

@@ -7,5 +7,5 @@ encoder_depth: ${scale.resnet_depth}   # ResNet-101 at paper scale, ResNet-18 at
 output_stride: 16
 multi_grid: [1, 2, 4]
 input_norm: imagenet
-encoder_weights: null                  # local torchvision ResNet .pth (ImageNet); null = random init
-allow_random: true
+encoder_weights: ${ulrzoo_weight:resnet${scale.resnet_depth}}   # torchvision ResNet ImageNet .pth (ulrzoo.weights)
+allow_random: ${weights.allow_random}

@@ -9,6 +9,6 @@ variant: ${scale.dformer.variant}
 depths: ${scale.dformer.depths}
 head: ham                              # ham | mlp
 depth_source: ${ulrzoo_if:${data.depth},depth,rgb}   # rgb (official RGB-only: RGB stands in for depth) | zeros | depth
-checkpoint: null                       # local DFormer_{Tiny,Small,Base,Large}.pth.tar (ImageNet); null = random init
-allow_random: true
+checkpoint: ${ulrzoo_weight:${scale.dformer.pretrained}}   # DFormer_<Variant>.pth.tar; null key = random by design
+allow_random: ${weights.allow_random}
 drop_path_rate: 0.1

@@ -11,5 +11,5 @@ depth: ${scale.vit.depth}
 num_heads: ${scale.vit.num_heads}
 global_attn_indexes: ${scale.vit.global_attn_indexes}
 window_size: ${scale.vit.window_size}
-checkpoint: null                       # local sam_vit_b_01ec64.pth; null = random init
-allow_random: true
+checkpoint: ${ulrzoo_weight:${scale.vit.pretrained}}   # sam_vit_b_01ec64.pth ...; null key = random by design
+allow_random: ${weights.allow_random}

@@ -31,7 +31,8 @@ class ULRDataModule(L.LightningDataModule):
 
     Args:
         dataset: factory called as ``dataset(split=name, num=n, degradation=degradation)``.
-        splits: scenes per split, e.g. ``{"train": 900, "val": 67, "test": 67}``.
+        splits: items per split, e.g. ``{"train": 900, "val": 67, "test": 67}``; a ``null`` size means
+            "every item the dataset has for that split" (prepared caches, folders).
         degradation: the HR -> LR transform handed to every split.
         batch_size: training batch size.
         num_workers: loader worker processes (persistent when > 0).
@@ -40,11 +41,13 @@ class ULRDataModule(L.LightningDataModule):
         pin_memory: pin host memory in the loaders (useful on GPU).
         seed: seed of the training shuffle (reproducible sample order across runs).
         depth: also load ``depth_hr`` / ``depth_lr`` (the dataset must support ``with_depth``).
+        name: the data config's name (synthetic, sunrgbd, nyuv2, folder), for results and logs.
     """
 
     def __init__(self, dataset: Callable[..., Dataset], splits: dict[str, int], degradation: Degradation,
                  batch_size: int = 8, num_workers: int = 0, eval_batch_size: int | None = None,
-                 num_classes: int = 14, pin_memory: bool = False, seed: int = 0, depth: bool = False) -> None:
+                 num_classes: int = 14, pin_memory: bool = False, seed: int = 0, depth: bool = False,
+                 name: str | None = None) -> None:
         super().__init__()
         if not callable(dataset):
             raise TypeError("ULRDataModule: dataset must be a callable factory (a Hydra _partial_), "
@@ -53,15 +56,16 @@ class ULRDataModule(L.LightningDataModule):
         unknown = set(splits) - {"train", "val", "test"}
         if unknown:
             raise ValueError(f"ULRDataModule: unknown split names {sorted(unknown)}; use train, val, test")
-        for name, n in splits.items():
-            if int(n) != n or n < 0:
-                raise ValueError(f"ULRDataModule: split {name!r} size must be a non-negative int, got {n!r}")
+        for split, n in splits.items():
+            if n is not None and (int(n) != n or n < 0):
+                raise ValueError(f"ULRDataModule: split {split!r} size must be a non-negative int or null "
+                                 f"(all items), got {n!r}")
         if batch_size < 1 or (eval_batch_size is not None and eval_batch_size < 1):
             raise ValueError(f"ULRDataModule: batch sizes must be >= 1, got {batch_size}, {eval_batch_size}")
         if num_workers < 0:
             raise ValueError(f"ULRDataModule: num_workers must be >= 0, got {num_workers}")
         self.dataset_factory = dataset
-        self.splits = {k: int(v) for k, v in splits.items()}
+        self.splits = {k: None if v is None else int(v) for k, v in splits.items()}
         self.degradation = degradation
         self.batch_size = int(batch_size)
         self.eval_batch_size = int(eval_batch_size) if eval_batch_size is not None else self.batch_size
@@ -70,6 +74,7 @@ class ULRDataModule(L.LightningDataModule):
         self.pin_memory = bool(pin_memory)
         self.seed = int(seed)
         self.depth = bool(depth)
+        self.name = name
         self.datasets: dict[str, Dataset] = {}
         self._location_prior: torch.Tensor | None = None
 
@@ -114,7 +119,7 @@ class ULRDataModule(L.LightningDataModule):
     # --- summaries ------------------------------------------------------------------------
     def _first_dataset(self) -> Dataset:
         for name in ("train", "val", "test"):
-            if name in self.splits and self.splits[name] > 0:
+            if name in self.splits and self.splits[name] != 0 and len(self._build(name)) > 0:
                 return self._build(name)
         raise RuntimeError(f"ULRDataModule: every split is empty ({self.splits}); nothing to read sizes from")
 
@@ -153,7 +158,8 @@ class ULRDataModule(L.LightningDataModule):
     def describe(self) -> dict[str, Any]:
         """Split sizes, image sizes and degradation, e.g. for logs and results.json."""
         return {
-            "splits": dict(self.splits),
+            "name": self.name,
+            "splits": {name: len(self._build(name)) for name in self.splits},
             "hr_size": list(self.hr_size),
             "lr_size": getattr(self.degradation, "lr_size", None),
             "degradation": repr(self.degradation),

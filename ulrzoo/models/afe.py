@@ -35,12 +35,6 @@ __all__ = [
 
 
 
-def _warn_random(owner: str, detail: str) -> None:
-    """Warn once per (owner, detail) that a loss network runs with random weights."""
-    warn_once((owner, detail), f"{owner}: no pretrained weights ({detail}); using RANDOM initialisation, "
-                               "so its features are not the pretrained ones the loss assumes.")
-
-
 class FeatureExtractor(nn.Module):
     """Base class: a frozen, always-eval network mapping RGB [0, 1] (B, 3, H, W) to features (B, C, h, w).
 
@@ -146,7 +140,8 @@ class VGGFeatures(FeatureExtractor):
         arch: vgg11 | vgg13 | vgg16 | vgg19.
         layer: ``convB_L`` (output before its ReLU, the ESRGAN choice), ``reluB_L`` or ``poolB``.
         weights: local torchvision VGG state dict (e.g. ``vgg19-dcbb9e9d.pth``); only ``features.*``
-            keys are used. None: random initialisation (warned once).
+            keys are used. None: random initialisation on purpose, no warning (a run's missing files are
+            reported once by ``ulrzoo.weights.check_weights``).
         allow_random: when ``weights`` is given but missing, warn once instead of raising.
     """
 
@@ -169,8 +164,6 @@ class VGGFeatures(FeatureExtractor):
         )
         if file is not None:
             self._load(file, all_keys=set(full.state_dict()))
-        elif weights is None:
-            _warn_random(type(self).__name__, f"{arch}, weights=None")
         self._freeze()
 
     def _load(self, file: Path, all_keys: set[str]) -> None:
@@ -218,7 +211,7 @@ class TimmFeatures(FeatureExtractor):
 
     Args:
         model_name: timm model name (built with ``pretrained=False``; nothing downloads).
-        weights: local .pth/.bin/.safetensors state dict for that model. None: random (warned once).
+        weights: local .pth/.bin/.safetensors state dict for that model. None: random on purpose, no warning.
         allow_random: when ``weights`` is given but missing, warn once instead of raising.
         input_size: resize the input (bilinear) to this side or (h, w) first. None: keep the input
             size, except for a ViT with a fixed image size, which is resized to that size.
@@ -253,8 +246,6 @@ class TimmFeatures(FeatureExtractor):
         )
         if file is not None:
             self._load(file)
-        elif weights is None:
-            _warn_random(type(self).__name__, f"{model_name}, weights=None")
         self._freeze()
 
     def _load(self, file: Path) -> None:
@@ -318,14 +309,21 @@ class _RandomRadioStandIn(nn.Module):
         return tokens[:, 0], tokens[:, prefix:]
 
 
+def _guess_patch(version: str, patch_size: int | None) -> int:
+    """RADIO's patch: the forced one, else 14 for the ViT-g versions (``...-g``), else 16."""
+    return int(patch_size or (14 if version.endswith("-g") else 16))
+
+
 class RadioFeatures(FeatureExtractor):
     """RADIO (NVlabs) spatial features from a local clone of its hub repository, as NCHW.
 
     Args:
-        repo_dir: local clone of https://github.com/NVlabs/RADIO (holding ``hubconf.py``).
-        checkpoint: local RADIO checkpoint file (passed to the hub entry as ``version``). None: the hub
-            resolves ``version`` by name through torch.hub's cache, which works offline only when the
-            cache already holds that checkpoint.
+        repo_dir: local clone of https://github.com/NVlabs/RADIO (holding ``hubconf.py``). None (no clone
+            found, see ulrzoo.weights): the random stand-in when ``allow_random``, else FileNotFoundError.
+        checkpoint: local RADIO checkpoint file (passed to the hub entry as ``version``). None with
+            ``allow_random=True``: the random stand-in (resolving a name could try to download). None with
+            ``allow_random=False``: the hub resolves ``version`` by name through torch.hub's cache, which
+            works offline only when the cache already holds that checkpoint.
         version: RADIO version name (``radio_v2.5-g`` is the paper's AFE), used when checkpoint is None
             and to guess the patch size (14 for ``-g``, 16 otherwise) when the model does not say.
         patch_size: force the patch size (input sides are resized to its multiples).
@@ -336,12 +334,18 @@ class RadioFeatures(FeatureExtractor):
     ``out_channels`` is read from the model when it exposes ``embed_dim``, else set at the first forward.
     """
 
-    def __init__(self, repo_dir: str | os.PathLike, checkpoint: str | os.PathLike | None = None,
+    def __init__(self, repo_dir: str | os.PathLike | None, checkpoint: str | os.PathLike | None = None,
                  version: str = "radio_v2.5-g", patch_size: int | None = None, allow_random: bool = False) -> None:
         super().__init__((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))
         owner = type(self).__name__
+        guessed_patch = _guess_patch(version, patch_size)
+        if repo_dir is None or (checkpoint is None and allow_random):
+            # Nothing to load on purpose (ulrzoo.weights already reported what is missing): stay quiet.
+            if repo_dir is None and not allow_random:
+                raise FileNotFoundError(f"{owner}: repo_dir is None; pass a local RADIO clone. {_RADIO_HELP}")
+            self._setup(_RandomRadioStandIn(guessed_patch), version, patch_size)
+            return
         repo = Path(os.path.expanduser(os.fspath(repo_dir)))
-        guessed_patch = patch_size or (14 if version.endswith("-g") else 16)
         problem = None
         if not (repo / "hubconf.py").is_file():
             problem = f"{owner}: no RADIO hub repository at '{repo}' (no hubconf.py there). {_RADIO_HELP}"
@@ -357,9 +361,12 @@ class RadioFeatures(FeatureExtractor):
             hub_version = os.path.expanduser(os.fspath(checkpoint)) if checkpoint is not None else version
             model = torch.hub.load(str(repo), "radio_model", source="local", version=hub_version,
                                    progress=False, skip_validation=True)
+        self._setup(model, version, patch_size)
+
+    def _setup(self, model: nn.Module, version: str, patch_size: int | None) -> None:
         self.model = model
         self.version = version
-        self.patch_size = int(patch_size or getattr(model, "patch_size", None) or guessed_patch)
+        self.patch_size = int(patch_size or getattr(model, "patch_size", None) or _guess_patch(version, None))
         # A windowed (ViTDet) RADIO needs sides in multiples of min_resolution_step, not just the patch.
         step = getattr(model, "min_resolution_step", None) if patch_size is None else None
         self.resolution_step = int(step) if isinstance(step, int) and step > 0 else self.patch_size

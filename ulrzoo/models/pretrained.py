@@ -11,11 +11,11 @@ from __future__ import annotations
 import os
 import warnings
 from pathlib import Path
-from typing import Hashable
+from typing import Hashable, Iterable
 
 import torch
 
-__all__ = ["warn_once", "resolve_weights_file", "load_state_dict_file", "reset_warn_once"]
+__all__ = ["warn_once", "unseen_keys", "resolve_weights_file", "load_state_dict_file", "reset_warn_once"]
 
 # Keys of warnings already issued in this process (warn-once registry).
 _WARNED: set[Hashable] = set()
@@ -31,6 +31,13 @@ def warn_once(key: Hashable, message: str, category: type[Warning] = UserWarning
     _WARNED.add(key)
     warnings.warn(message, category, stacklevel=3)
     return True
+
+
+def unseen_keys(keys: Iterable[Hashable]) -> list[Hashable]:
+    """Mark ``keys`` as warned about and return those not seen before (for one warning listing many files)."""
+    fresh = [key for key in dict.fromkeys(keys) if key not in _WARNED]
+    _WARNED.update(fresh)
+    return fresh
 
 
 def reset_warn_once() -> None:

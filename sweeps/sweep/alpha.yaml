@@ -1,0 +1,12 @@
+# @package _global_
+# The alpha ablation: the weight of the segmentation loss, 0.1 / 0.3 (`ours`) / 0.5 / 0.7.
+defaults:
+  - /zoo_sweep
+  - _self_
+
+sweep:
+  name: alpha
+
+hydra:
+  sweeper:
+    entries: [ours-alpha0.1, ours, ours-alpha0.5, ours-alpha0.7]

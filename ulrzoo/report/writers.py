@@ -1,0 +1,108 @@
+"""Render a `Table` as markdown (for people), CSV (for programs: one row per entry × metric) and LaTeX (booktabs).
+
+Missing values are "—" in markdown, "---" in LaTeX and empty in CSV. Numbers keep full precision in CSV.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+
+from ulrzoo.report.collect import Stat
+from ulrzoo.report.tables import Cell, Column, Table
+
+DASH = "—"
+CSV_FIELDS = ("table", "entry", "label", "data", "scale", "metric", "ours_mean", "ours_std", "n", "paper", "diff",
+              "runs")
+
+
+def fmt(value: float | None, decimals: int, signed: bool = False) -> str:
+    """A number with fixed decimals ('—' for None); `signed` puts '+' on positive differences."""
+    if value is None:
+        return DASH
+    return f"{value:+.{decimals}f}" if signed else f"{value:.{decimals}f}"
+
+
+def fmt_stat(stat: Stat | None, decimals: int, pm: str = " ± ") -> str:
+    """'mean' for one run, 'mean ± std' for several; '—' when not run."""
+    if stat is None:
+        return DASH
+    text = fmt(stat.mean, decimals)
+    return text if stat.std is None else f"{text}{pm}{fmt(stat.std, decimals)}"
+
+
+def _headers(table: Table) -> list[str]:
+    out = ["method", "n"]
+    for col in table.columns:
+        out += [col.header, f"{col.header} paper"] + ([f"{col.header} Δ"] if col.diff else [])
+    return out
+
+
+def _cells(cell: Cell, col: Column, pm: str) -> list[str]:
+    out = [fmt_stat(cell.ours, col.decimals, pm), fmt(cell.paper, col.decimals)]
+    return out + ([fmt(cell.diff, col.decimals, signed=True)] if col.diff else [])
+
+
+def _body(table: Table, pm: str = " ± ") -> list[list[str]]:
+    return [[row.label, str(row.n) if row.n else DASH] + [c for col in table.columns
+                                                          for c in _cells(row.cells[col.key], col, pm)]
+            for row in table.rows]
+
+
+def to_markdown(table: Table) -> str:
+    """A markdown section: title, caption, the table (ours, paper, Δ per metric) and notes."""
+    lines = [f"## {table.title}", "", table.caption, ""]
+    headers = _headers(table)
+    lines.append("| " + " | ".join(headers) + " |")
+    lines.append("|" + "|".join(["---"] + ["---:"] * (len(headers) - 1)) + "|")
+    lines += ["| " + " | ".join(cells) + " |" for cells in _body(table)]
+    if not table.rows:
+        lines.append("| (no runs) |" + " |" * (len(headers) - 1))
+    if table.notes:
+        lines += [""] + [f"- {note}" for note in table.notes]
+    return "\n".join(lines) + "\n"
+
+
+def to_csv(table: Table) -> str:
+    """One line per row × metric: ours_mean, ours_std (empty for one run), n, paper, diff; full precision."""
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=CSV_FIELDS, lineterminator="\n")
+    writer.writeheader()
+    blank = lambda v: "" if v is None else repr(float(v))  # noqa: E731
+    for row in table.rows:
+        for col in table.columns:
+            cell = row.cells[col.key]
+            ours = cell.ours
+            writer.writerow({
+                "table": table.name, "entry": row.entry or "", "label": row.label, "data": row.data or "",
+                "scale": row.scale or "", "metric": col.key,
+                "ours_mean": blank(ours.mean if ours else None), "ours_std": blank(ours.std if ours else None),
+                "n": ours.n if ours else 0, "paper": blank(cell.paper), "diff": blank(cell.diff),
+                "runs": ";".join(row.runs),
+            })
+    return buf.getvalue()
+
+
+_LATEX_SPECIAL = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_",
+                  "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}"}
+_LATEX_TEXT = {"—": "---", "±": r"$\pm$", "Δ": r"$\Delta$", "×": r"$\times$", "α": r"$\alpha$"}
+
+
+def latex_escape(text: str) -> str:
+    """Escape LaTeX's special characters and spell the few non-ASCII symbols the tables use."""
+    out = "".join(_LATEX_SPECIAL.get(ch, ch) for ch in str(text))
+    for symbol, macro in _LATEX_TEXT.items():
+        out = out.replace(symbol, macro)
+    return out
+
+
+def to_latex(table: Table) -> str:
+    """A table environment with a booktabs tabular; needs \\usepackage{booktabs}."""
+    headers = _headers(table)
+    spec = "l" + "r" * (len(headers) - 1)
+    lines = [r"\begin{table}[t]", r"\centering", r"\footnotesize", f"\\caption{{{latex_escape(table.caption)}}}",
+             f"\\label{{tab:ulrzoo-{table.name}}}", f"\\begin{{tabular}}{{{spec}}}", r"\toprule",
+             " & ".join(latex_escape(h) for h in headers) + r" \\", r"\midrule"]
+    lines += [" & ".join(latex_escape(c) for c in cells) + r" \\" for cells in _body(table)]
+    lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
+    return "\n".join(lines) + "\n"
