@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from conftest import tiny, tiny_cfg
+from ulrzoo.config import ConfigError
 from ulrzoo.io import CorruptFileError, safe_torch_load
 from ulrzoo.run import execute
 
@@ -106,11 +107,14 @@ def test_main_command_prints_summary_and_results_path(tmp_path):
 
 
 def test_resume_after_kill(tmp_path):
-    """kill -9 in the middle of training, rerun the same command: it resumes from last.ckpt and finishes."""
+    """kill -9 in the middle of training, rerun the same command: it resumes from last.ckpt and finishes.
+
+    The command runs a stage by name, so it trains in the stage cache (as for any run that needs it) and the
+    run folder shows the finished stage."""
     args = ["+pipeline=hr_seg", "+seg=deeplab"] + [o for o in tiny(tmp_path) if not o.startswith("disc.")] + [
         "scale.epochs.hr_seg=6", "scale.limit_train_batches=4", "checkpoint.every_n_train_steps=1"]
     proc = _cli(args, tmp_path / "log1.txt", start_new_session=True)
-    ckpts = tmp_path / "out" / "runs" / "hr_seg-deeplab"
+    ckpts = tmp_path / "cache"
     deadline = time.time() + 300
     while time.time() < deadline and proc.poll() is None:
         found = list(ckpts.glob("**/checkpoints/last.ckpt"))
@@ -131,6 +135,9 @@ def test_resume_after_kill(tmp_path):
     results = json.loads((last.parent.parent / "results.json").read_text())
     assert safe_torch_load(last)["global_step"] == 24 and results["test"]["mIoU"] is not None
     assert len(list((last.parent.parent / "logs" / "csv").glob("version_*"))) == 2   # first logs kept
+    shown = json.loads(next((tmp_path / "out" / "runs" / "hr_seg-deeplab").glob("**/results.json")).read_text())
+    assert shown["test"] == results["test"] and shown["stage"]["dir"] == str(last.parent.parent)
+    assert shown["run"]["overrides"] == args
 
 
 def test_ddp_on_two_cpu_processes(tmp_path):
@@ -156,3 +163,30 @@ def test_main_command_at_the_default_quick_scale(tmp_path):
     assert proc.returncode == 0, out[-3000:]
     results = json.loads(Path(out.strip().splitlines()[-1].removeprefix("results: ")).read_text())
     assert results["test"]["images"] == 67 and results["test"]["mIoU"] > results["prior"]["mIoU"]
+
+
+def test_a_stage_run_by_name_goes_through_the_stage_cache(tmp_path, capsys):
+    """PP-384 is `+pipeline=hr_seg`: asking for it trains the stage once, in the cache, for every later run."""
+    from ulrzoo.checkpoint import load_checkpoint
+    from ulrzoo.run import main
+
+    cfg, over = tiny_cfg("hr_seg", "deeplab", tmp_path, "zoo=pp384-deep")
+    over = [o for o in over if not o.startswith("disc.")]   # tiny()'s disc sizes: hr_seg has no discriminator
+    shown = main(cfg, over, tmp_path / "runs" / "pp384")
+    assert shown["stage"]["status"] == "trained" and shown["run"]["zoo"] == "pp384-deep"
+    stage_dir = Path(shown["stage"]["dir"])
+    assert stage_dir.parent == tmp_path / "cache" and (stage_dir / "stage.json").is_file()
+    assert shown["test"] == json.loads((stage_dir / "results.json").read_text())["test"]
+    assert not (tmp_path / "runs" / "pp384" / "checkpoints").exists()      # trained once, where the stages live
+    assert (tmp_path / "runs" / "pp384" / "samples.npz").read_bytes() == (stage_dir / "samples.npz").read_bytes()
+    assert load_checkpoint(tmp_path / "runs" / "pp384").path == stage_dir / "weights.pt"
+
+    cfg, over = tiny_cfg("pp", "deeplab", tmp_path)
+    pp = main(cfg, over, tmp_path / "runs" / "pp")
+    assert pp["stages"]["seg"]["status"] == "reused" and pp["stages"]["seg"]["key"] == shown["stage"]["key"]
+    assert "reusing" in capsys.readouterr().out
+
+    cfg, over = tiny_cfg("hr_seg", "deeplab", tmp_path, "pipeline.max_epochs=3")
+    over = [o for o in over if not o.startswith("disc.")]
+    with pytest.raises(ConfigError, match="pipeline.max_epochs=3.*scale.epochs.hr_seg"):
+        main(cfg, over, tmp_path / "runs" / "other")

@@ -12,6 +12,7 @@ Two formats are read:
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -142,14 +143,24 @@ def _from_inference_file(path: Path, obj: Mapping) -> LoadedModel:
                        pipeline=str(obj.get("pipeline", "ours")), seg_name="deeplab", run=run, pil=degradation)
 
 
+def _weights_of_run_folder(folder: Path) -> Path:
+    """A run folder's weights.pt; a stage run's folder names them in results.json (they stay in the stage cache)."""
+    if (folder / "weights.pt").is_file():
+        return folder / "weights.pt"
+    results = folder / "results.json"
+    if results.is_file():
+        weights = (json.loads(results.read_text()).get("checkpoints") or {}).get("weights")
+        if weights and Path(weights).is_file():
+            return Path(weights)
+    raise FileNotFoundError(f"{folder} is a folder without weights.pt; pass a finished run's folder "
+                            "(it has results.json and weights.pt) or a model file")
+
+
 def load_checkpoint(path: str | Path) -> LoadedModel:
     """Load a run folder, a run's weights.pt or an inference checkpoint (weights-only) into eval-mode networks."""
     path = Path(path)
     if path.is_dir():
-        if not (path / "weights.pt").is_file():
-            raise FileNotFoundError(f"{path} is a folder without weights.pt; pass a finished run's folder "
-                                    "(it has results.json and weights.pt) or a model file")
-        path = path / "weights.pt"
+        path = _weights_of_run_folder(path)
     obj = safe_torch_load(path)
     fmt = obj.get("format") if isinstance(obj, Mapping) else None
     if fmt == RUN_FORMAT:

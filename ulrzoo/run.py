@@ -21,14 +21,14 @@ from torch import nn
 from ulrzoo import __version__
 from ulrzoo.callbacks import AtomicCheckpointIO, GridLogger, LabelledProgressBar
 from ulrzoo.checkpoint import build_sr_part, instantiate_part, run_identity, run_weights_file
-from ulrzoo.config import validate
+from ulrzoo.config import ConfigError, validate
 from ulrzoo.data.classes import CLASS_NAMES
 from ulrzoo.io import atomic_torch_save, atomic_write_bytes, atomic_write_json, atomic_write_text, safe_torch_load
 from ulrzoo.loggers import finish_wandb, make_loggers
 from ulrzoo.metrics.efficiency import count_parameters, flops_per_image, time_inference
 from ulrzoo.metrics.semantic import SegMetrics
 from ulrzoo.pipeline import Recipe, ULRPipeline
-from ulrzoo.stages import STAGE_FOR_PART, StageRecord, ensure_stage
+from ulrzoo.stages import INHERITED_ROOTS, STAGE_FOR_PART, StageRecord, ensure_stage, override_root
 from ulrzoo.summary import format_summary
 
 build = instantiate_part  # a config part -> its object, without the framework-only keys
@@ -229,9 +229,43 @@ def execute(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = 
         finish_wandb()
 
 
+# Overrides a run of a stage by name may carry besides the inherited ones: they do not change what trains.
+_STAGE_RUN_EXTRAS = {"zoo", "sweep", "retrain", "stage", "hydra", "grid_rows"}
+
+
+def stage_as_run(cfg: DictConfig, run_dir: str | Path, overrides: list[str]) -> dict:
+    """A stage asked for by name (PP-384 is the HR stage tested on HR input): trained in, or reused from, the
+    stage cache exactly as for the runs that need it, so a sweep trains it once; the run folder shows it
+    (results.json, config.yaml, samples, grid; the weights stay in the cache, results.json points to them)."""
+    run_dir = Path(run_dir)
+    if (run_dir / "results.json").exists() and not cfg.retrain:
+        return {**json.loads((run_dir / "results.json").read_text()), "reused": True}
+    ignored = [o for o in overrides if override_root(o) not in INHERITED_ROOTS | _STAGE_RUN_EXTRAS
+               and o.lstrip("+") != f"pipeline={cfg.pipeline.name}"]
+    if ignored:
+        raise ConfigError(f"{ignored}: a stage run ({cfg.pipeline.name}) takes only the overrides its cache key "
+                          f"covers ({', '.join(sorted(INHERITED_ROOTS))}); e.g. scale.epochs.{cfg.pipeline.name}=N "
+                          "sets its length")
+    record = ensure_stage(cfg.pipeline.name, overrides, cfg.paths.cache_dir, train=execute,
+                          retrain=bool(cfg.retrain or cfg.stage.retrain), needed_by="this run")
+    source = Path(record.dir)
+    results = json.loads((source / "results.json").read_text())
+    for key, name in (("config", "config.yaml"), ("samples", "samples.npz"), ("qualitative", "qualitative.png")):
+        if (source / name).is_file():
+            atomic_write_bytes(run_dir / name, (source / name).read_bytes())
+            if key in results:
+                results[key] = str(run_dir / name)
+    results.update(run={**run_identity(cfg, overrides), "dir": str(run_dir), "ulrzoo_version": __version__},
+                   stage=record.to_dict())
+    atomic_write_json(run_dir / "results.json", results)
+    return results
+
+
 def main(cfg: DictConfig, overrides: list[str], run_dir: str | Path) -> dict:
-    """The CLI's run: execute and print the one-screen summary (its last line names results.json)."""
-    results = execute(cfg, run_dir, overrides)
+    """The CLI's run: execute (a stage through its cache) and print the one-screen summary (its last line
+    names results.json)."""
+    validate(cfg)
+    results = (stage_as_run if cfg.pipeline.is_stage else execute)(cfg, run_dir, overrides)
     if "run" in results:  # rank 0 (other DDP ranks return only their test share)
         print(format_summary(results), flush=True)
     return results

@@ -25,7 +25,7 @@ STAGE_FORMAT = 1  # bump when stage artifacts change meaning: every key changes 
 STAGE_FOR_PART = {"sr": "sr_pretrain", "seg": "hr_seg"}
 # Overrides a stage inherits from the run that needs it; everything else (pipeline, disc, afe, ...) is the run's own.
 INHERITED_ROOTS = {"data", "degrade", "scale", "seed", "sr", "seg", "trainer", "paths", "logger", "num_classes",
-                   "ignore_index", "count_background", "optim", "checkpoint"}
+                   "ignore_index", "count_background", "optim", "checkpoint", "weights", "metrics"}
 
 
 @dataclass
@@ -41,13 +41,13 @@ class StageRecord:
         return asdict(self)
 
 
-def _override_root(override: str) -> str:
+def override_root(override: str) -> str:
     key = override.split("=", 1)[0].lstrip("+~")
     return key.split(".", 1)[0].split("/", 1)[0]
 
 
 def stage_overrides(run_overrides: list[str], stage: str) -> list[str]:
-    kept = [o for o in run_overrides if _override_root(o) in INHERITED_ROOTS]
+    kept = [o for o in run_overrides if override_root(o) in INHERITED_ROOTS]
     # A stage trains on one device: a DDP launch inside a run's stage resolution would re-enter it.
     return kept + [f"+pipeline={stage}", "trainer.devices=1"]
 

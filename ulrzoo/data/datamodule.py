@@ -17,6 +17,22 @@ from torch.utils.data import DataLoader, Dataset
 
 from ulrzoo.data.degrade import Degradation
 
+def make_item(rgb: np.ndarray, label: np.ndarray, name: str, degradation: Degradation,
+              depth: torch.Tensor | None = None) -> dict[str, Any]:
+    """The sample every dataset returns: ``hr`` float (3,H,W) in [0,1], ``lr`` = degradation(hr), ``label``
+    int64 (H,W), ``name``; with ``depth`` ((1,H,W) in [0,1], 16-bit), also ``depth_hr`` and ``depth_lr``
+    (the same degradation: what a 16x16 depth sensor would deliver).
+
+    rgb: (H,W,3) uint8; label: (H,W) integer class ids.
+    """
+    hr = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).float().div_(255.0)
+    item = {"hr": hr, "lr": degradation(hr).float(), "label": torch.from_numpy(label.astype(np.int64)), "name": name}
+    if depth is not None:
+        item["depth_hr"] = depth
+        item["depth_lr"] = degradation.depth(depth).float()
+    return item
+
+
 _STAGE_SPLITS: dict[str | None, tuple[str, ...]] = {
     "fit": ("train", "val"),
     "validate": ("val",),

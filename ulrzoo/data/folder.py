@@ -37,11 +37,10 @@ from functools import partial
 from pathlib import Path
 
 import numpy as np
-import torch
 from PIL import Image
 from torch.utils.data import Dataset
 
-from ulrzoo.data.datamodule import ULRDataModule
+from ulrzoo.data.datamodule import ULRDataModule, make_item
 from ulrzoo.data.degrade import Degradation
 from ulrzoo.data.labels import LABEL_MAPS, lookup_table
 
@@ -328,13 +327,7 @@ class FolderScenes(Dataset):
     def __getitem__(self, i: int) -> dict:
         pair = self.pairs[int(i)]   # list indexing: negatives count from the end, IndexError past it
         image = _fit(_read_image(pair.image), self.hr_size, self.resize, Image.Resampling.BICUBIC)
-        hr = torch.from_numpy(np.array(image)).permute(2, 0, 1).float().div_(255.0)
-        return {
-            "hr": hr,
-            "lr": self.degradation(hr).float(),
-            "label": torch.from_numpy(self._labels[pair.name].astype(np.int64)),
-            "name": pair.name,
-        }
+        return make_item(np.array(image), self._labels[pair.name], pair.name, self.degradation)
 
     def __repr__(self) -> str:
         return (f"FolderScenes(split={self.split!r}, items={len(self)}, hr_size={self.hr_size}, "

@@ -18,7 +18,7 @@ from torch.utils.data import Dataset
 
 from ulrzoo.data.cache import CacheError, SplitArrays, open_split, read_manifest
 from ulrzoo.data.classes import NUM_CLASSES
-from ulrzoo.data.datamodule import ULRDataModule
+from ulrzoo.data.datamodule import ULRDataModule, make_item
 from ulrzoo.data.degrade import Degradation, quantize16
 
 DEPTH_RANGE_MM = 10000.0   # depth_hr = mm / 10 m, clamped to [0, 1]
@@ -89,15 +89,11 @@ class PreparedScenes(Dataset):
         a = self.arrays()
         rgb = self._resize(np.array(a.rgb[i]), cv2.INTER_AREA)
         label = self._resize(np.array(a.label[i]), cv2.INTER_NEAREST)
-        hr = torch.from_numpy(rgb).permute(2, 0, 1).float().div_(255.0)
-        item = {"hr": hr, "lr": self.degradation(hr).float(),
-                "label": torch.from_numpy(label.astype(np.int64)), "name": a.names[i]}
+        depth = None
         if self.with_depth:
             mm = self._resize(np.array(a.depth[i]), cv2.INTER_NEAREST)
-            depth_hr = quantize16(torch.from_numpy(mm.astype(np.float32))[None] / DEPTH_RANGE_MM)
-            item["depth_hr"] = depth_hr
-            item["depth_lr"] = self.degradation.depth(depth_hr).float()
-        return item
+            depth = quantize16(torch.from_numpy(mm.astype(np.float32))[None] / DEPTH_RANGE_MM)
+        return make_item(rgb, label, a.names[i], self.degradation, depth)
 
     def __repr__(self) -> str:
         return (f"PreparedScenes(split={self.split!r}, num={self.num}, root={str(self.root)!r}, "

@@ -23,6 +23,7 @@ import torch
 from torch.utils.data import Dataset
 
 from ulrzoo.data.classes import CLASS_INDEX
+from ulrzoo.data.datamodule import make_item
 from ulrzoo.data.degrade import Degradation, quantize16
 
 BACKGROUND = CLASS_INDEX["background"]
@@ -997,18 +998,8 @@ class SyntheticScenes(Dataset):
         if i < 0:
             i += self.num
         sc = self.scene(i)
-        hr = torch.from_numpy(sc.rgb).permute(2, 0, 1).float().div_(255.0)
-        item = {
-            "hr": hr,
-            "lr": self.degradation(hr).float(),
-            "label": torch.from_numpy(sc.label.astype(np.int64)),
-            "name": f"synthetic-{self.split}-{i:06d}",
-        }
-        if self.with_depth:
-            depth_hr = quantize16(torch.from_numpy(sc.depth)[None] / self.depth_range)
-            item["depth_hr"] = depth_hr
-            item["depth_lr"] = self.degradation.depth(depth_hr).float()
-        return item
+        depth = quantize16(torch.from_numpy(sc.depth)[None] / self.depth_range) if self.with_depth else None
+        return make_item(sc.rgb, sc.label, f"synthetic-{self.split}-{i:06d}", self.degradation, depth)
 
     def __repr__(self) -> str:
         return (f"SyntheticScenes(split={self.split!r}, num={self.num}, hr_size={self.hr_size}, "
