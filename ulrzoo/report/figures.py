@@ -81,10 +81,14 @@ def _hwc(chw: np.ndarray) -> np.ndarray:
 
 
 def qualitative_figure(records: list[Record], stem: Path, max_rows: int = 4, max_methods: int = 6) -> FigureOutcome:
-    """Rows = test images common to the methods; columns: LR input, SR and prediction per method, GT."""
+    """Rows = test images common to the methods; columns: LR input, SR and prediction per method, GT.
+
+    Methods: the paper's qualitative set first (Table 5's best of each family), then the other runs in order.
+    """
     chosen: list[tuple[Record, dict]] = []
     skipped = []
-    for record in records:
+    featured = sorted(records, key=lambda r: r.entry is None or "table5" not in r.entry.tables)  # stable
+    for record in featured:
         if record.kind != "run" or len(chosen) >= max_methods:
             continue
         run: RunResult | None = next((r for r in record.runs if r.samples), None)
