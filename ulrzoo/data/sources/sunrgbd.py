@@ -256,7 +256,20 @@ def _by_stem(folder: Path, exts: tuple[str, ...]) -> dict[str, Path]:
     return {p.stem: p for p in sorted(folder.iterdir()) if p.suffix.lower() in exts} if folder.is_dir() else {}
 
 
-class SunDFormer(Source):
+class _PairedFiles(Source):
+    """A layout with one RGB file and one label PNG per frame (``rgb_paths``, ``label_paths``)."""
+
+    rgb_paths: list[Path]
+    label_paths: list[Path]
+
+    def image_size(self, i: int) -> tuple[int, int]:
+        return image_size(self.rgb_paths[i])
+
+    def files(self, i: int) -> str:
+        return f"{self.rgb_paths[i]} + {self.label_paths[i]}"
+
+
+class SunDFormer(_PairedFiles):
     """``RGB/``, ``labels/``, ``Depth/`` folders of same-stem files and ``train.txt`` / ``test.txt``."""
 
     dataset, layout, label_space = "sunrgbd", "dformer", "sun37"
@@ -319,12 +332,6 @@ class SunDFormer(Source):
             depth = raw.astype(np.float32) / 1000.0
         return Frame(self.names[i], read_rgb(self.rgb_paths[i]), read_label_png(self.label_paths[i]), depth)
 
-    def image_size(self, i: int) -> tuple[int, int]:
-        return image_size(self.rgb_paths[i])
-
-    def files(self, i: int) -> str:
-        return f"{self.rgb_paths[i]} + {self.label_paths[i]}"
-
     def checksums(self) -> dict[str, Any]:
         images = self.rgb_paths + self.label_paths + ([p for p in self.depth_paths if p] if self.has_depth else [])
         lists = [p for p in self.list_paths if p.is_file()]
@@ -348,7 +355,7 @@ def _pair_key(root: Path, path: Path, number: str) -> tuple[tuple[str, ...], int
     return parts, int(number)
 
 
-class SunPngSet(Source):
+class SunPngSet(_PairedFiles):
     """``img-XXXXXX`` images paired with 37-class (preferred) or 13-class label PNGs; see the module docstring."""
 
     dataset, layout = "sunrgbd", "pngset"
@@ -389,12 +396,6 @@ class SunPngSet(Source):
 
     def frame(self, i: int) -> Frame:
         return Frame(self.names[i], read_rgb(self.rgb_paths[i]), read_label_png(self.label_paths[i]), None)
-
-    def image_size(self, i: int) -> tuple[int, int]:
-        return image_size(self.rgb_paths[i])
-
-    def files(self, i: int) -> str:
-        return f"{self.rgb_paths[i]} + {self.label_paths[i]}"
 
     def checksums(self) -> dict[str, Any]:
         return {"files": {}, "image_tree": listing_sha256(self.root, self.rgb_paths + self.label_paths),
