@@ -256,6 +256,16 @@ def _by_stem(folder: Path, exts: tuple[str, ...]) -> dict[str, Path]:
     return {p.stem: p for p in sorted(folder.iterdir()) if p.suffix.lower() in exts} if folder.is_dir() else {}
 
 
+def _check_paired(root: Path, images: dict, labels: dict, images_are: str, labels_are: str) -> None:
+    """Images and labels keyed alike must pair one to one; otherwise one error listing the unpaired files."""
+    only_img, only_label = sorted(set(images) - set(labels)), sorted(set(labels) - set(images))
+    if only_img or only_label:
+        raise SourceError(
+            f"image/label count mismatch in {root}: {len(images)} {images_are}, {len(labels)} {labels_are}; "
+            + (f"no label for {listing([images[k] for k in only_img])}; " if only_img else "")
+            + (f"no image for {listing([labels[k] for k in only_label])}" if only_label else ""))
+
+
 class _PairedFiles(Source):
     """A layout with one RGB file and one label PNG per frame (``rgb_paths``, ``label_paths``)."""
 
@@ -277,12 +287,7 @@ class SunDFormer(_PairedFiles):
     def __init__(self, root: Path, use_depth: bool = True) -> None:
         self.root = Path(root)
         rgb, labels = _by_stem(self.root / "RGB", IMAGE_EXTS), _by_stem(self.root / "labels", (".png",))
-        only_rgb, only_label = sorted(set(rgb) - set(labels)), sorted(set(labels) - set(rgb))
-        if only_rgb or only_label:
-            raise SourceError(
-                f"image/label count mismatch in {self.root}: {len(rgb)} RGB images, {len(labels)} label PNGs; "
-                + (f"no label for {listing([rgb[s] for s in only_rgb])}; " if only_rgb else "")
-                + (f"no image for {listing([labels[s] for s in only_label])}" if only_label else ""))
+        _check_paired(self.root, rgb, labels, "RGB images", "label PNGs")
         if not rgb:
             raise SourceError(f"{self.root / 'RGB'} holds no images")
         self.names = sorted(rgb)
@@ -382,12 +387,7 @@ class SunPngSet(_PairedFiles):
             raise SourceError(f"{self.root}: found {len(images)} img-XXXXXX images and {len(labels)} label PNGs; "
                               "a PNG set needs both (labels: img13labels-XXXXXX.png, img37labels-XXXXXX.png, "
                               "label37-XXXXXX.png, or img-XXXXXX.png inside a label37/ folder)")
-        only_img, only_label = sorted(set(images) - set(labels)), sorted(set(labels) - set(images))
-        if only_img or only_label:
-            raise SourceError(
-                f"image/label count mismatch in {self.root}: {len(images)} images, {len(labels)} labels; "
-                + (f"no label for {listing([images[k] for k in only_img])}; " if only_img else "")
-                + (f"no image for {listing([labels[k] for k in only_label])}" if only_label else ""))
+        _check_paired(self.root, images, labels, "images", "labels")
         keys = sorted(images)
         self.rgb_paths = [images[k] for k in keys]
         self.label_paths = [labels[k] for k in keys]
