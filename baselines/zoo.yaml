@@ -8,24 +8,35 @@
 #   name       id for the commands and sweeps
 #   label      the row's name in the paper (Deep = DeepLabV3+, DF = DFormer)
 #   overrides  the overrides that make the run; any given on the command line are added after them
-#   tables     the paper tables the entry is a row of: table3 table5 table6 alpha zeroshot resolution,
-#              or `ours` for entries the paper does not have
+#   tables     the paper tables the entry is a row of, by the paper's numbers:
+#                table3   mIoU / mAcc / time of every method (SUN RGB-D test)
+#                table4   PSNR / SSIM / LPIPS / FID / ARI / Covering / BF / mIoU / mAcc, best of each family
+#                table5   MPICD of the SR outputs
+#                table6   zero-shot on the paper's real-world set (90 images, NYU-style labels)
+#                table8   privacy vs segmentation across input resolutions (zero-shot on the privacy set)
+#                table11  the alpha ablation
+#              or `ours` for entries the paper does not have. Before these keys followed the paper, table4
+#              and table5 were called table5 and table6, and table6 / table8 / table11 were zeroshot /
+#              resolution / alpha. A zoo file with the old keys is refused: zeroshot/resolution/alpha by the
+#              registry (naming the new key), a table5/table6 holding the old tables' metrics by the report
+#              (naming the table they belong under).
 #   paper      the paper's numbers, per table; metric keys are those of results.json's `test`
-#              (mIoU mAcc psnr ssim lpips fid ARI covering BF MPICD) plus seconds_per_image and P_non.
-#              table3 times are per image on an RTX 4060 laptop GPU. zeroshot and resolution numbers are
-#              on the paper's real-world sets (90 NYU-style images; the privacy set), not SUN RGB-D.
+#              (mIoU mAcc psnr ssim lpips fid ARI covering BF MPICD) plus seconds_per_image, P_non, lr (input
+#              side, table8) and alpha (table11). table3 times are per image on an RTX 4060 laptop GPU. table6
+#              and table8 numbers are on the paper's real-world sets (90 NYU-style images; the privacy set),
+#              not SUN RGB-D.
 references:   # paper numbers that belong to no method
-  table6: {GT RGB: {MPICD: 0.2524}}
+  table5: {GT RGB: {MPICD: 0.2524}}
 
 entries:
   # --- Table 3: PP at 384 (the HR segmenter on HR input: the upper bound) -------------------------
   - name: pp384-sam
     label: PP-384 SAM
     overrides: [+pipeline=hr_seg, +seg=sam]
-    tables: [table3, resolution]
+    tables: [table3, table8]
     paper:
       table3: {mIoU: 0.4201, mAcc: 0.5426, seconds_per_image: 0.0821}
-      resolution: {mIoU: 0.3555, mAcc: 0.4597, P_non: 0.2692}
+      table8: {mIoU: 0.3555, mAcc: 0.4597, P_non: 0.2692}
   - name: pp384-df
     label: PP-384 DF
     overrides: [+pipeline=hr_seg, +seg=dformer]
@@ -43,10 +54,10 @@ entries:
   - name: pp-sam
     label: PP SAM
     overrides: [+pipeline=pp, +seg=sam]
-    tables: [table3, zeroshot]
+    tables: [table3, table6]
     paper:
       table3: {mIoU: 0.0359, mAcc: 0.0468, seconds_per_image: 0.0800}
-      zeroshot: {mIoU: 0.0456, mAcc: 0.0792}
+      table6: {mIoU: 0.0456, mAcc: 0.0792}
   - name: pp-df
     label: PP DF
     overrides: [+pipeline=pp, +seg=dformer]
@@ -56,11 +67,11 @@ entries:
   - name: pp-deep
     label: PP Deep
     overrides: [+pipeline=pp, +seg=deeplab]
-    tables: [table3, table5, table6]
+    tables: [table3, table4, table5]
     paper:
       table3: {mIoU: 0.0716, mAcc: 0.1478, seconds_per_image: 0.0075}
-      table5: {psnr: 20.03, ssim: 0.6124, lpips: 0.7088, fid: 263.78, ARI: 0.1220, covering: 0.3666, BF: 0.0514, mIoU: 0.0716, mAcc: 0.1478}
-      table6: {MPICD: 0.2429}
+      table4: {psnr: 20.03, ssim: 0.6124, lpips: 0.7088, fid: 263.78, ARI: 0.1220, covering: 0.3666, BF: 0.0514, mIoU: 0.0716, mAcc: 0.1478}
+      table5: {MPICD: 0.2429}
 
   - name: srpp-sam
     label: SR+PP SAM
@@ -71,12 +82,12 @@ entries:
   - name: srpp-df
     label: SR+PP DF
     overrides: [+pipeline=sr_pp, +seg=dformer]
-    tables: [table3, table5, table6, zeroshot]
+    tables: [table3, table4, table5, table6]
     paper:
       table3: {mIoU: 0.1387, mAcc: 0.2157, seconds_per_image: 0.2791}
-      table5: {psnr: 20.02, ssim: 0.5598, lpips: 0.5631, fid: 218.27, ARI: 0.3370, covering: 0.4928, BF: 0.1175, mIoU: 0.1387, mAcc: 0.2157}
-      table6: {MPICD: 0.2284}
-      zeroshot: {mIoU: 0.1113, mAcc: 0.1885}
+      table4: {psnr: 20.02, ssim: 0.5598, lpips: 0.5631, fid: 218.27, ARI: 0.3370, covering: 0.4928, BF: 0.1175, mIoU: 0.1387, mAcc: 0.2157}
+      table5: {MPICD: 0.2284}
+      table6: {mIoU: 0.1113, mAcc: 0.1885}
   - name: srpp-deep
     label: SR+PP Deep
     overrides: [+pipeline=sr_pp, +seg=deeplab]
@@ -99,12 +110,12 @@ entries:
   - name: mmtsr-deep
     label: MMT-SR Deep
     overrides: [+pipeline=mmt_sr, +seg=deeplab]
-    tables: [table3, table5, table6, zeroshot]
+    tables: [table3, table4, table5, table6]
     paper:
       table3: {mIoU: 0.1640, mAcc: 0.2348, seconds_per_image: 0.0577}
-      table5: {psnr: 15.91, ssim: 0.4382, lpips: 0.5151, fid: 104.43, ARI: 0.2885, covering: 0.4540, BF: 0.1303, mIoU: 0.1640, mAcc: 0.2348}
-      table6: {MPICD: 0.3429}
-      zeroshot: {mIoU: 0.1650, mAcc: 0.2699}
+      table4: {psnr: 15.91, ssim: 0.4382, lpips: 0.5151, fid: 104.43, ARI: 0.2885, covering: 0.4540, BF: 0.1303, mIoU: 0.1640, mAcc: 0.2348}
+      table5: {MPICD: 0.3429}
+      table6: {mIoU: 0.1650, mAcc: 0.2699}
 
   - name: mmtseg-sam
     label: MMT-Seg SAM
@@ -115,12 +126,12 @@ entries:
   - name: mmtseg-df
     label: MMT-Seg DF
     overrides: [+pipeline=mmt_seg, +seg=dformer]
-    tables: [table3, table5, table6, zeroshot]
+    tables: [table3, table4, table5, table6]
     paper:
       table3: {mIoU: 0.2855, mAcc: 0.3901, seconds_per_image: 0.2699}
-      table5: {psnr: 20.02, ssim: 0.5598, lpips: 0.5631, fid: 218.27, ARI: 0.3704, covering: 0.5000, BF: 0.1377, mIoU: 0.2855, mAcc: 0.3901}
-      table6: {MPICD: 0.2284}
-      zeroshot: {mIoU: 0.2622, mAcc: 0.3873}
+      table4: {psnr: 20.02, ssim: 0.5598, lpips: 0.5631, fid: 218.27, ARI: 0.3704, covering: 0.5000, BF: 0.1377, mIoU: 0.2855, mAcc: 0.3901}
+      table5: {MPICD: 0.2284}
+      table6: {mIoU: 0.2622, mAcc: 0.3873}
   - name: mmtseg-deep
     label: MMT-Seg Deep
     overrides: [+pipeline=mmt_seg, +seg=deeplab]
@@ -143,12 +154,12 @@ entries:
   - name: fjl-deep
     label: FJL Deep
     overrides: [+pipeline=fjl, +seg=deeplab]
-    tables: [table3, table5, table6, zeroshot]
+    tables: [table3, table4, table5, table6]
     paper:
       table3: {mIoU: 0.2575, mAcc: 0.3601, seconds_per_image: 0.0559}
-      table5: {psnr: 12.22, ssim: 0.3218, lpips: 0.5839, fid: 100.94, ARI: 0.3524, covering: 0.4917, BF: 0.1452, mIoU: 0.2575, mAcc: 0.3601}
-      table6: {MPICD: 0.2765}
-      zeroshot: {mIoU: 0.2391, mAcc: 0.3648}
+      table4: {psnr: 12.22, ssim: 0.3218, lpips: 0.5839, fid: 100.94, ARI: 0.3524, covering: 0.4917, BF: 0.1452, mIoU: 0.2575, mAcc: 0.3601}
+      table5: {MPICD: 0.2765}
+      table6: {mIoU: 0.2391, mAcc: 0.3648}
 
   # --- Ours and its ablations (DeepLabV3+) ---------------------------------------------------------
   - name: ours-wo-sad
@@ -166,48 +177,48 @@ entries:
   - name: ours
     label: Ours
     overrides: [+pipeline=ours, +seg=deeplab]
-    tables: [table3, table5, table6, zeroshot, alpha, resolution]
+    tables: [table3, table4, table5, table6, table8, table11]
     paper:
       table3: {mIoU: 0.3101, mAcc: 0.4620, seconds_per_image: 0.0567}
-      table5: {psnr: 15.07, ssim: 0.4059, lpips: 0.4892, fid: 242.73, ARI: 0.4010, covering: 0.5271, BF: 0.1359, mIoU: 0.3101, mAcc: 0.4620}
-      table6: {MPICD: 0.3248}
-      zeroshot: {mIoU: 0.3177, mAcc: 0.4608}
-      alpha: {alpha: 0.3, mIoU: 0.3101, mAcc: 0.4620}
-      resolution: {lr: 16, mIoU: 0.2719, mAcc: 0.3970, P_non: 1.0}
+      table4: {psnr: 15.07, ssim: 0.4059, lpips: 0.4892, fid: 242.73, ARI: 0.4010, covering: 0.5271, BF: 0.1359, mIoU: 0.3101, mAcc: 0.4620}
+      table5: {MPICD: 0.3248}
+      table6: {mIoU: 0.3177, mAcc: 0.4608}
+      table8: {lr: 16, mIoU: 0.2719, mAcc: 0.3970, P_non: 1.0}
+      table11: {alpha: 0.3, mIoU: 0.3101, mAcc: 0.4620}
 
-  # --- The alpha ablation (alpha 0.3 is `ours`) ----------------------------------------------------
+  # --- Table 11: the alpha ablation (alpha 0.3 is `ours`) ------------------------------------------
   - name: ours-alpha0.1
     label: Ours alpha=0.1
     overrides: [+pipeline=ours, +seg=deeplab, pipeline.alpha=0.1]
-    tables: [alpha]
+    tables: [table11]
     paper:
-      alpha: {alpha: 0.1, mIoU: 0.2775, mAcc: 0.3845}
+      table11: {alpha: 0.1, mIoU: 0.2775, mAcc: 0.3845}
   - name: ours-alpha0.5
     label: Ours alpha=0.5
     overrides: [+pipeline=ours, +seg=deeplab, pipeline.alpha=0.5]
-    tables: [alpha]
+    tables: [table11]
     paper:
-      alpha: {alpha: 0.5, mIoU: 0.2678, mAcc: 0.3580}
+      table11: {alpha: 0.5, mIoU: 0.2678, mAcc: 0.3580}
   - name: ours-alpha0.7
     label: Ours alpha=0.7
     overrides: [+pipeline=ours, +seg=deeplab, pipeline.alpha=0.7]
-    tables: [alpha]
+    tables: [table11]
     paper:
-      alpha: {alpha: 0.7, mIoU: 0.2594, mAcc: 0.3403}
+      table11: {alpha: 0.7, mIoU: 0.2594, mAcc: 0.3403}
 
-  # --- Input resolution (16 is `ours`; PP-SAM at 384 is pp384-sam) ---------------------------------
+  # --- Table 8: input resolution vs privacy (16 is `ours`; PP-SAM at 384 is pp384-sam) ------------
   - name: ours-8
     label: Ours-8
     overrides: [+pipeline=ours, +seg=deeplab, degrade.lr_size=8]
-    tables: [resolution]
+    tables: [table8]
     paper:
-      resolution: {lr: 8, mIoU: 0.1617, mAcc: 0.2921, P_non: 1.0}
+      table8: {lr: 8, mIoU: 0.1617, mAcc: 0.2921, P_non: 1.0}
   - name: ours-32
     label: Ours-32
     overrides: [+pipeline=ours, +seg=deeplab, degrade.lr_size=32]
-    tables: [resolution]
+    tables: [table8]
     paper:
-      resolution: {lr: 32, mIoU: 0.2979, mAcc: 0.4193, P_non: 0.6615}
+      table8: {lr: 32, mIoU: 0.2979, mAcc: 0.4193, P_non: 0.6615}
 
   # --- Not in the paper: the method with the other two backbones -----------------------------------
   - name: ours-df

@@ -10,6 +10,7 @@ defaults:
   - disc: null        # a pipeline picks rgb | sad; override with disc=...
   - afe: null         # a pipeline picks vgg | agglomerative | timm | radio; override with afe=...
   - trainer: cpu
+  - callbacks: default
   - logger: default
   - paths: default
   - _self_
@@ -23,7 +24,9 @@ num_classes: 14
 ignore_index: 255
 count_background: true   # the authors' evaluator counts class 0 (background) as a class
 
-optim:
+optim:                    # the optimiser of every trained part and of the discriminator (a partial: params later)
+  _target_: torch.optim.Adam
+  _partial_: true
   lr: 1.0e-4
   betas: [0.9, 0.999]
   weight_decay: 0.0
@@ -48,18 +51,10 @@ grid_rows: 4       # samples in the qualitative grid
 run_name: ${oc.select:pipeline.name,unset}-${oc.select:seg.name,unset}
 
 hydra:
-  run:
-    dir: ${paths.output_dir}/runs/${run_name}/${scale.name}-seed${seed}${ulrzoo_tag:${hydra:job.override_dirname}}
+  run:   # the suffix keeps the overrides that change the run (ulrzoo/identity.py, the one table of them)
+    dir: ${paths.output_dir}/runs/${run_name}/${scale.name}-seed${seed}${ulrzoo_tag:${hydra:overrides.task}}
   sweep:
     dir: ${paths.output_dir}/sweeps/${now:%Y-%m-%d_%H-%M-%S}
-    subdir: ${run_name}-${scale.name}-seed${seed}${ulrzoo_tag:${hydra:job.override_dirname}}
+    subdir: ${run_name}-${scale.name}-seed${seed}${ulrzoo_tag:${hydra:overrides.task}}
   job:
     chdir: false
-    config:
-      override_dirname:
-        kv_sep: "="
-        item_sep: ","
-        exclude_keys: [+pipeline, pipeline, +seg, seg, scale, seed, zoo, retrain, stage.retrain, trainer,
-                       trainer.devices, trainer.precision, trainer.accelerator, logger, paths.output_dir,
-                       paths.cache_dir, paths.weights_dir, weights.dir, weights.search_caches, logger.wandb.enabled,
-                       logger.wandb.mode, logger.tensorboard]

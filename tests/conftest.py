@@ -1,4 +1,16 @@
-"""Shared test settings: a tiny scale that runs every code path in seconds, with no dashboards."""
+"""Shared test settings: a tiny scale that runs every code path in seconds, with no dashboards.
+
+Fixtures (request them by name; no test imports this file):
+- `tiny`: the function tiny(tmp_path, batch_size=2) -> the overrides of a few-second run.
+- `tiny_cfg`: the function tiny_cfg(pipeline, seg, tmp_path, *extra, batch_size=2) -> (cfg, overrides).
+- `tiny_overrides`: tiny(tmp_path) for the test's own tmp_path.
+Both functions are session-scoped fixtures, so module-scoped fixtures (a shared real run built from
+`tmp_path_factory`) can request them too. Constants for parametrize come from the package itself
+(`ulrzoo.plan.PIPELINES`, `ulrzoo.compose.choices("seg")`); import-time helpers live in tests/helpers/.
+
+Markers: `slow` (deselected by default, see pyproject.toml) and `gpu` (skipped here when
+torch.cuda.is_available() is false).
+"""
 
 from __future__ import annotations
 
@@ -9,13 +21,10 @@ import pytest
 os.environ.setdefault("WANDB_MODE", "disabled")
 os.environ.setdefault("WANDB_SILENT", "true")
 
-from ulrzoo.config import compose  # noqa: E402
-
-SEGS = ("deeplab", "sam", "dformer")
-PIPELINES = ("pp", "sr_pp", "mmt_sr", "mmt_seg", "fjl", "ours")
+from ulrzoo.config import compose  # noqa: E402  (after the wandb settings above)
 
 
-def tiny(tmp_path, batch_size: int = 2) -> list[str]:
+def _tiny(tmp_path, batch_size: int = 2) -> list[str]:
     """Overrides for a few-second run: 32 px HR, 8+4+4 images, 2 steps per epoch, no wandb."""
     return [
         "scale.hr=32", "scale.sr_in=8", f"scale.batch_size={batch_size}",
@@ -29,8 +38,9 @@ def tiny(tmp_path, batch_size: int = 2) -> list[str]:
     ]
 
 
-def tiny_cfg(pipeline: str, seg: str, tmp_path, *extra: str, batch_size: int = 2):
-    over = [f"+pipeline={pipeline}", f"+seg={seg}"] + tiny(tmp_path, batch_size) + list(extra)
+def _tiny_cfg(pipeline: str, seg: str, tmp_path, *extra: str, batch_size: int = 2):
+    """(composed config, its overrides) of `pipeline` x `seg` at the tiny scale, plus `extra` overrides."""
+    over = [f"+pipeline={pipeline}", f"+seg={seg}"] + _tiny(tmp_path, batch_size) + list(extra)
     # disc.* overrides need a discriminator in the config; pipelines without one drop them
     cfg = compose([o for o in over if not o.startswith("disc.")])
     if cfg.get("disc") is not None:
@@ -38,6 +48,30 @@ def tiny_cfg(pipeline: str, seg: str, tmp_path, *extra: str, batch_size: int = 2
     return cfg, over
 
 
+@pytest.fixture(scope="session", name="tiny")
+def tiny_fixture():
+    return _tiny
+
+
+@pytest.fixture(scope="session", name="tiny_cfg")
+def tiny_cfg_fixture():
+    return _tiny_cfg
+
+
 @pytest.fixture
 def tiny_overrides(tmp_path):
-    return tiny(tmp_path)
+    return _tiny(tmp_path)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Skip @pytest.mark.gpu tests on machines without CUDA (they stay collected, so counts match)."""
+    gpu_items = [item for item in items if item.get_closest_marker("gpu") is not None]
+    if not gpu_items:
+        return  # no torch import or CUDA probe when no GPU test was selected
+    import torch
+
+    if torch.cuda.is_available():
+        return
+    skip = pytest.mark.skip(reason="needs a CUDA device: torch.cuda.is_available() is false here")
+    for item in gpu_items:
+        item.add_marker(skip)

@@ -23,7 +23,9 @@ from torch.utils.data import DataLoader, Dataset
 from ulrzoo import losses
 from ulrzoo.config import compose
 from ulrzoo.data.degrade import resize
+from ulrzoo.inference import upsample_input
 from ulrzoo.models.disc import Discriminator
+from ulrzoo.run import build, build_module
 
 
 class _Repeat(Dataset):
@@ -51,8 +53,6 @@ class _StepTimer(L.Callback):
 
 
 def _module(pipeline: str, seg: str, scale: str):
-    from ulrzoo.run import build_module
-
     cfg = compose([f"+pipeline={pipeline}", f"+seg={seg}", f"scale={scale}", "pipeline.sr_from=init",
                    "pipeline.seg_from=init", "logger.wandb.enabled=false"])
     return cfg, build_module(cfg, stages={})
@@ -69,7 +69,7 @@ def _sample(cfg) -> dict:
 def bare_step(module, batch: dict, opt_g, opt_d) -> None:
     """The same computation as ULRPipeline.training_step for FJL/Ours, in plain PyTorch."""
     lr, hr, label = batch["lr"], batch["hr"], batch["label"]
-    sr = module.sr(resize(lr, module.sr_in_size, "bicubic"))
+    sr = module.sr(upsample_input(lr, module.sr_in_size))
     logits = module.seg(sr)
     w, a = module.recipe.sr_weights, module.recipe.alpha
     with torch.no_grad():
@@ -141,8 +141,6 @@ def backbones(segs: tuple[str, ...] = BACKBONES, warmup: int = 1, repeats: int =
     forward time of one image at the paper's HR size (384x384), batch 1, eval, no_grad, median of
     `repeats` after `warmup` calls. Random weights (timing does not depend on them). DFormer runs
     with its default depth_source (the RGB image stands in for depth)."""
-    from ulrzoo.run import build  # lazily, as in _module
-
     rows = []
     for seg_name in segs:
         torch.manual_seed(0)

@@ -23,20 +23,14 @@ from omegaconf import DictConfig, OmegaConf
 from torch import nn
 
 from ulrzoo.convert import INFERENCE_FORMAT, build_seg, build_sr
-from ulrzoo.data.degrade import Degradation
+from ulrzoo.errors import CheckpointFormatError
+from ulrzoo.identity import PART_INIT_KEYS, PART_META_KEYS
+from ulrzoo.inference import Preprocess, ULRModel
 from ulrzoo.io import safe_torch_load
 from ulrzoo.models.sr import BicubicUpsampler
+from ulrzoo.plan import Plan
 
 RUN_FORMAT = "ulrzoo-run-1"
-# Config keys that point a part at its *pretrained initialisation*: irrelevant once trained weights load,
-# and the files need not exist where the model is used.
-_INIT_KEYS = ("encoder_weights", "checkpoint", "weights")
-# Config keys that describe a part to the framework, not constructor arguments.
-_META_KEYS = ("name", "rgb_only", "unavailable", "in_size")
-
-
-class CheckpointFormatError(ValueError):
-    """The file is not a model file ulrzoo can load (wrong format, missing parts, weights that do not fit)."""
 
 
 def instantiate_part(node: Mapping | DictConfig | None, *, drop_init: bool = False):
@@ -47,19 +41,19 @@ def instantiate_part(node: Mapping | DictConfig | None, *, drop_init: bool = Fal
     if node is None:
         return None
     spec = OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else dict(node)
-    for key in _META_KEYS:
+    for key in PART_META_KEYS:
         spec.pop(key, None)
-    if drop_init:
-        spec.update({key: None for key in _INIT_KEYS if key in spec})
+    if drop_init:  # the pretrained files need not exist where a trained model is used
+        spec.update({key: None for key in PART_INIT_KEYS if key in spec})
     return instantiate(spec)
 
 
 def build_sr_part(cfg: Mapping | DictConfig, *, drop_init: bool = False) -> tuple[nn.Module, int | None]:
     """The pipeline's SR step and the size its input is upsampled to first (None: no SR network)."""
-    p = cfg["pipeline"]
-    if p["sr_from"] == "identity":
+    source = cfg["pipeline"]["sr_from"]
+    if source == "identity":
         return nn.Identity(), None
-    if p["sr_from"] == "bicubic":
+    if source == "bicubic":
         return BicubicUpsampler(out_size=int(cfg["scale"]["hr"])), None
     return instantiate_part(cfg["sr"], drop_init=drop_init), int(cfg["sr"]["in_size"])
 
@@ -79,25 +73,31 @@ def run_weights_file(parts: Mapping[str, Mapping], cfg: DictConfig, overrides: l
 
 @dataclass
 class LoadedModel:
-    """Networks and preprocessing rebuilt from a model file.
+    """A model file rebuilt: the deployable network, its preprocessing, and who it is.
 
-    chain: "pil" (the authors' PIL bicubic chain, inference-1 files) or "ulrzoo" (``degradation``).
+    ``model`` runs in eval mode; ``preprocess.chain`` is "pil" (the authors' chain, inference-1 files) or
+    "ulrzoo" (the run's own degradation).
     """
 
     path: Path
     format: str
-    sr: nn.Module
-    seg: nn.Module | None
-    sr_in: int | None
-    hr_size: int
-    lr_size: int
-    chain: str
-    degradation: Degradation | None
+    model: ULRModel
+    preprocess: Preprocess
     pipeline: str
     seg_name: str
     config: dict | None = None
     run: dict = field(default_factory=dict)
-    pil: dict = field(default_factory=dict)   # the authors' chain sizes (lr_size, sr_in, hr) when chain == "pil"
+    input: str = "lr"   # what the model was trained on: "lr", or "hr" for the HR segmenter stage (PP-384)
+
+    # the parts and sizes, for callers that need them one by one
+    sr = property(lambda self: self.model.sr)
+    seg = property(lambda self: self.model.seg)
+    sr_in = property(lambda self: self.model.sr_in_size)
+    use_depth = property(lambda self: self.model.use_depth)
+    hr_size = property(lambda self: self.preprocess.hr_size)
+    lr_size = property(lambda self: self.preprocess.lr_size)
+    chain = property(lambda self: self.preprocess.chain)
+    degradation = property(lambda self: self.preprocess.degradation)
 
 
 def _load_strict(part: nn.Module, state: Mapping, what: str, path: Path) -> None:
@@ -111,18 +111,24 @@ def _from_run_file(path: Path, obj: Mapping) -> LoadedModel:
     cfg = obj.get("config")
     if not isinstance(cfg, Mapping) or "pipeline" not in cfg:
         raise CheckpointFormatError(f"{path}: {RUN_FORMAT} file without its run config")
+    plan = Plan.from_config(OmegaConf.create(dict(cfg)))
     sr, sr_in = build_sr_part(cfg, drop_init=True)
-    seg = None if cfg["pipeline"]["seg_from"] == "none" else instantiate_part(cfg["seg"], drop_init=True)
+    seg = instantiate_part(cfg["seg"], drop_init=True) if plan.builds("seg") else None
     for name, part in (("sr", sr), ("seg", seg)):
         if part is not None and any(True for _ in part.state_dict()):
             if name not in obj:
                 raise CheckpointFormatError(f"{path}: no '{name}' weights (keys: {sorted(obj)})")
             _load_strict(part, obj[name], name, path)
     degradation = instantiate_part(cfg["degrade"])
-    return LoadedModel(path=path, format=RUN_FORMAT, sr=sr.eval(), seg=None if seg is None else seg.eval(),
-                       sr_in=sr_in, hr_size=int(cfg["scale"]["hr"]), lr_size=int(degradation.lr_size),
-                       chain="ulrzoo", degradation=degradation, pipeline=str(cfg["pipeline"]["name"]),
-                       seg_name=str(cfg["seg"]["name"]), config=dict(cfg), run=dict(obj.get("run") or {}))
+    if plan.recipe.input == "hr" and seg is not None:
+        # A segmenter trained on HR images (the hr_seg stage) meets a ULR frame as PP does: the frame
+        # bicubic-upsampled to the HR size (its input contract), never the 16x16 frame itself.
+        sr, sr_in = BicubicUpsampler(out_size=int(cfg["scale"]["hr"])), None
+    model = ULRModel(sr, seg, sr_in, use_depth=plan.use_depth).eval()
+    preprocess = Preprocess("ulrzoo", int(degradation.lr_size), int(cfg["scale"]["hr"]), sr_in, degradation)
+    return LoadedModel(path=path, format=RUN_FORMAT, model=model, preprocess=preprocess,
+                       pipeline=str(cfg["pipeline"]["name"]), seg_name=str(cfg["seg"]["name"]), config=dict(cfg),
+                       run=dict(obj.get("run") or {}), input=plan.recipe.input)
 
 
 def _from_inference_file(path: Path, obj: Mapping) -> LoadedModel:
@@ -136,11 +142,11 @@ def _from_inference_file(path: Path, obj: Mapping) -> LoadedModel:
     for part, build, args in (("sr", build_sr, obj["sr"]), ("seg", build_seg, obj["seg_args"])):
         models[part] = build(args)
         _load_strict(models[part], obj["weights"][part], part, path)
+    sr_in = int(degradation["sr_in"])
     run = {"pipeline": obj.get("pipeline", "ours"), "seg": "deeplab", "scale": "paper", "source": obj.get("source")}
-    return LoadedModel(path=path, format=INFERENCE_FORMAT, sr=models["sr"].eval(), seg=models["seg"].eval(),
-                       sr_in=int(degradation["sr_in"]), hr_size=int(degradation["hr"]),
-                       lr_size=int(degradation["lr_size"]), chain="pil", degradation=None,
-                       pipeline=str(obj.get("pipeline", "ours")), seg_name="deeplab", run=run, pil=degradation)
+    return LoadedModel(path=path, format=INFERENCE_FORMAT, model=ULRModel(models["sr"], models["seg"], sr_in).eval(),
+                       preprocess=Preprocess("pil", int(degradation["lr_size"]), int(degradation["hr"]), sr_in),
+                       pipeline=str(obj.get("pipeline", "ours")), seg_name="deeplab", run=run)
 
 
 def _weights_of_run_folder(folder: Path) -> Path:

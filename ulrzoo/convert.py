@@ -13,7 +13,6 @@ is refused rather than unpickled, because unpickling runs arbitrary code.
 
 from __future__ import annotations
 
-import hashlib
 import pickle
 import sys
 from collections.abc import Mapping
@@ -23,7 +22,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from ulrzoo.io import atomic_torch_save
+from ulrzoo.io import atomic_torch_save, sha256_file
 
 __all__ = [
     "INFERENCE_FORMAT",
@@ -118,14 +117,6 @@ def _summarize(problems: list[str]) -> str:
     return f"{len(problems)} problems ({head}); first {min(len(problems), _MAX_LISTED)}:\n  {listed}{more}"
 
 
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with path.open("rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
-
-
 def _load_source(src: Path) -> Mapping[str, Any]:
     if not src.is_file():
         raise FileNotFoundError(
@@ -207,7 +198,7 @@ def convert_ulr2ss(src: str | Path, out: str | Path) -> Path:
         )
     ckpt = make_inference_checkpoint(
         ULR2SS_SR_ARGS, ULR2SS_SEG_ARGS, gen_state, seg_state,
-        source={"file": src.name, "sha256": _sha256(src)},
+        source={"file": src.name, "sha256": sha256_file(src)},
     )
     return atomic_torch_save(out, ckpt)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -12,8 +13,9 @@ from typing import Any
 import torch
 
 
-def _atomic(path: Path, write) -> Path:
-    """Write through `write(file_object)` to a temp file beside `path`, fsync, then rename over it."""
+def atomic_write(path: str | Path, write) -> Path:
+    """Write through `write(file_object)` to a temp file beside `path`, fsync, then rename over it: the one
+    atomic writer every result, checkpoint and image goes through."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -30,7 +32,7 @@ def _atomic(path: Path, write) -> Path:
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
-    return _atomic(Path(path), lambda f: f.write(data))
+    return atomic_write(Path(path), lambda f: f.write(data))
 
 
 def atomic_write_text(path: str | Path, text: str) -> Path:
@@ -57,7 +59,7 @@ def atomic_write_json(path: str | Path, obj: Any) -> Path:
 
 
 def atomic_torch_save(path: str | Path, obj: Any) -> Path:
-    return _atomic(Path(path), lambda f: torch.save(obj, f))
+    return atomic_write(Path(path), lambda f: torch.save(obj, f))
 
 
 class CorruptFileError(RuntimeError):
@@ -76,3 +78,12 @@ def safe_torch_load(path: str | Path, map_location: str | torch.device = "cpu") 
             f"cannot read {path} as a weights-only PyTorch checkpoint ({type(err).__name__}: {err}). "
             "It may be truncated or not a checkpoint; delete it (or set retrain=true) to start that part again."
         ) from err
+
+
+def sha256_file(path: str | os.PathLike, chunk: int = 1 << 22) -> str:
+    """Hex sha256 of a file's bytes, read in chunks (weights and data files can be gigabytes)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(chunk), b""):
+            digest.update(block)
+    return digest.hexdigest()

@@ -72,12 +72,14 @@ def feature_loss(f_real: Tensor, f_fake: Tensor, dim: int = 1) -> Tensor:
     ``dim=-1`` for token features (B, N, C)) is divided by its L2 norm (eps 1e-12), giving
     F_hat_real and F_hat_fake. Then, exactly:
 
-    - L1    = mean over ALL elements (batch, positions and channels) of |F_hat_real - F_hat_fake|;
+    - L1    = mean over batch and positions of ||F_hat_real - F_hat_fake||_1, the L1 NORM of the
+      difference along ``dim`` (summed over channels), as the paper writes it;
     - L_cos = mean over batch and positions of (1 - <F_hat_real, F_hat_fake>), the inner product
       taken along ``dim`` (the cosine similarity of the original vectors).
 
-    The paper writes L1 as a norm; the mean is used so the term does not grow with the feature
-    size (the weight l2 = 0.01 then means the same for any extractor). Scaling either input by a
+    Both terms are O(1) whatever the channel count (the L1 norm of the difference of two unit vectors is at
+    most 2 sqrt(C), and at most 2 when they are sparse); a mean over channels would shrink L1 by 1/C (1/1536 for
+    RADIOv2.5-g) against the cosine term. Scaling either input by a
     positive factor per position leaves the loss unchanged. Gradients flow into both inputs;
     detach ``f_real`` at the call site if the real branch is a frozen target.
     """
@@ -89,7 +91,7 @@ def feature_loss(f_real: Tensor, f_fake: Tensor, dim: int = 1) -> Tensor:
         raise ValueError(f"feature_loss: dim={dim} is out of range for features of shape {tuple(f_real.shape)}")
     real_hat = F.normalize(f_real, p=2.0, dim=dim, eps=1e-12)
     fake_hat = F.normalize(f_fake, p=2.0, dim=dim, eps=1e-12)
-    l1 = (real_hat - fake_hat).abs().mean()
+    l1 = (real_hat - fake_hat).abs().sum(dim=dim).mean()
     cos = (real_hat * fake_hat).sum(dim=dim)
     return l1 + (1.0 - cos).mean()
 

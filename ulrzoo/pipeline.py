@@ -1,48 +1,34 @@
-"""The one LightningModule of ulrzoo: LR image -> SR network -> segmenter -> logits, trained by a recipe.
+"""The one LightningModule of ulrzoo: the losses and the optimisation around the deployable ``ULRModel``.
 
-A pipeline (pp, fjl, ours, ...) is not a subclass but a `Recipe`: which parts train, which loss terms
-are weighted how, and whether a discriminator plays. Loss terms with weight 0 are never computed.
+A pipeline (pp, fjl, ours, ...) is not a subclass but a ``Recipe`` (ulrzoo.plan): which parts train, which
+loss terms are weighted how, and whether a discriminator plays. Loss terms with weight 0 are never computed.
 GAN recipes (a discriminator is present) use manual optimization: generator step, then discriminator step.
+The forward is ``ulrzoo.inference.ULRModel``'s, the one every inference path runs; the qualitative grid and
+the test samples are captured by ``ulrzoo.callbacks.SampleGrid`` from what the val/test steps return.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Callable
 
 import lightning as L
-import numpy as np
 import torch
 from torch import nn
 from torchmetrics.image import PeakSignalNoiseRatio
 
 from ulrzoo import losses
-from ulrzoo.data.degrade import resize
+from ulrzoo.inference import ULRModel
 from ulrzoo.metrics.semantic import SegMetrics
 from ulrzoo.metrics.suite import TestMetrics
 from ulrzoo.models.disc import Discriminator
-from ulrzoo.viz import qualitative_grid
+from ulrzoo.plan import LOSS_TERMS, Recipe
 
-@dataclass(frozen=True)
-class Recipe:
-    """What a pipeline trains and with which losses: L = (1-alpha) * sum_k w_k * term_k + alpha * CE."""
+__all__ = ["Recipe", "ULRPipeline"]
 
-    name: str
-    input: str = "lr"                   # "lr" (the ULR image) or "hr" (the HR-trained segmenter stage)
-    train: tuple[str, ...] = ()         # subset of ("sr", "seg")
-    alpha: float = 1.0
-    weights: dict[str, float] = field(default_factory=dict)
-    monitor: str = "val/mIoU"
 
-    @classmethod
-    def from_config(cls, p) -> "Recipe":
-        weights = {k: float(v) for k, v in dict(p.weights).items() if float(v) != 0.0}
-        return cls(name=str(p.name), input=str(p.input), train=tuple(p.train), alpha=float(p.alpha),
-                   weights=weights, monitor=str(p.monitor))
-
-    @property
-    def sr_weights(self) -> dict[str, float]:
-        """The SR-side terms that actually contribute (none when alpha == 1)."""
-        return self.weights if self.alpha < 1.0 else {}
+def default_optimizer(params) -> torch.optim.Optimizer:
+    """The paper's optimiser (Adam 1e-4, betas 0.9/0.999); the config passes its own (`optim`, a _partial_)."""
+    return torch.optim.Adam(params, lr=1e-4, betas=(0.9, 0.999))
 
 
 class ULRPipeline(L.LightningModule):
@@ -69,21 +55,16 @@ class ULRPipeline(L.LightningModule):
         num_classes: int = 14,
         ignore_index: int = 255,
         count_background: bool = True,
-        lr: float = 1e-4,
-        betas: tuple[float, float] = (0.9, 0.999),
-        weight_decay: float = 0.0,
-        grid_rows: int = 4,
+        optimizer: Callable[..., torch.optim.Optimizer] = default_optimizer,
         use_depth: bool = False,
         test_metric_args: dict | None = None,
     ) -> None:
         super().__init__()
-        self.sr, self.seg, self.disc, self.afe = sr, seg, disc, afe
+        self.model = ULRModel(sr, seg, sr_in_size, use_depth=use_depth)
+        self.disc, self.afe = disc, afe
         self.recipe = recipe
-        self.sr_in_size = sr_in_size
         self.num_classes, self.ignore_index = num_classes, ignore_index
-        self.opt_args = dict(lr=lr, betas=tuple(betas), weight_decay=weight_decay)
-        self.grid_rows = grid_rows
-        self.use_depth = use_depth
+        self.optimizer = optimizer
         self.automatic_optimization = disc is None
 
         for name in ("sr", "seg"):
@@ -101,30 +82,25 @@ class ULRPipeline(L.LightningModule):
         self.val_psnr = PeakSignalNoiseRatio(data_range=1.0, dim=(1, 2, 3), reduction="elementwise_mean")
         self.test_metrics = TestMetrics(**metric_args, score_images=self.scores_sr, **(test_metric_args or {}))
         self.test_results: dict = {}
-        self._grid_batch: dict | None = None
-        self.last_grid: np.ndarray | None = None
-        self.last_samples: dict | None = None   # the tensors behind last_grid (lr, sr, pred, gt, names)
         self.train()  # puts the frozen parts in eval mode from the start
+
+    # the deployable parts live in self.model (ULRModel); these names read them
+    sr = property(lambda self: self.model.sr)
+    seg = property(lambda self: self.model.seg)
+    sr_in_size = property(lambda self: self.model.sr_in_size)
+    use_depth = property(lambda self: self.model.use_depth)
 
     # ---- the deployable path: only the LR image goes in -------------------------------------------
     def super_resolve(self, x: torch.Tensor) -> torch.Tensor:
-        if self.sr_in_size is not None and tuple(x.shape[-2:]) != (self.sr_in_size, self.sr_in_size):
-            x = resize(x, self.sr_in_size, "bicubic")
-        return self.sr(x)
+        return self.model.super_resolve(x)
 
     def segment(self, image: torch.Tensor, depth: torch.Tensor | None = None) -> torch.Tensor:
-        """Logits for an image at the SR output size; a depth frame is upsampled to it (RGB-D backbones)."""
-        if depth is None:
-            return self.seg(image)
-        if tuple(depth.shape[-2:]) != tuple(image.shape[-2:]):
-            depth = resize(depth, tuple(image.shape[-2:]), "bicubic")
-        return self.seg(image, depth=depth)
+        return self.model.segment(image, depth)
 
     def forward(self, x: torch.Tensor, depth: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor | None]:
         """x: the LR image (B,3,h,w) in [0,1] (the HR image for the HR stage), optionally its depth frame
-        (B,1,h,w) -> (SR image, logits or None)."""
-        sr_img = self.super_resolve(x)
-        return sr_img, (self.segment(sr_img, depth) if self.seg is not None else None)
+        (B,1,h,w) -> (SR image, logits or None): ``ULRModel.forward``."""
+        return self.model(x, depth)
 
     def _input(self, batch: dict) -> torch.Tensor:
         return batch["hr"] if self.recipe.input == "hr" else batch["lr"]
@@ -170,20 +146,22 @@ class ULRPipeline(L.LightningModule):
         if self.recipe.alpha > 0:
             terms["ce"] = losses.cross_entropy(logits, label, self.ignore_index)
         w = self.recipe.sr_weights
-        if "l1" in w:
-            terms["l1"] = losses.pixel_l1(sr_img, hr)
-        if "l2" in w:
-            terms["l2"] = losses.pixel_l2(sr_img, hr)
-        if "fea" in w or "percep" in w:
+        features = None
+        if any(LOSS_TERMS[k].needs == "afe" for k in w):
             with torch.no_grad():
                 f_real = self.afe(hr)
-            f_fake = self.afe(sr_img)
-            if "fea" in w:
-                terms["fea"] = losses.feature_loss(f_real, f_fake)
-            if "percep" in w:
-                terms["percep"] = losses.perceptual_l1(f_real, f_fake)
-        if "adv" in w:
-            terms["adv"] = losses.generator_adv_loss(self.disc(sr_img, self._fake_condition(logits)))
+            features = (f_real, self.afe(sr_img))
+        for name in w:  # every term of plan.LOSS_TERMS has its computation here
+            if name == "l1":
+                terms[name] = losses.pixel_l1(sr_img, hr)
+            elif name == "l2":
+                terms[name] = losses.pixel_l2(sr_img, hr)
+            elif name == "fea":
+                terms[name] = losses.feature_loss(*features)
+            elif name == "percep":
+                terms[name] = losses.perceptual_l1(*features)
+            elif name == "adv":
+                terms[name] = losses.generator_adv_loss(self.disc(sr_img, self._fake_condition(logits)))
         return sr_img, logits, terms
 
     def training_step(self, batch: dict, batch_idx: int):
@@ -217,46 +195,23 @@ class ULRPipeline(L.LightningModule):
         params = self.trainable_parameters()
         if not params:
             raise ValueError(f"recipe {self.recipe.name}: nothing to train (parts {self.recipe.train} are all frozen)")
-        opt_g = torch.optim.Adam(params, **self.opt_args)
+        opt_g = self.optimizer(params)
         if self.disc is None:
             return opt_g
-        return [opt_g, torch.optim.Adam(self.disc.parameters(), **self.opt_args)]
+        return [opt_g, self.optimizer(self.disc.parameters())]
 
     # ---- evaluation -------------------------------------------------------------------------------
     def _predict(self, batch: dict) -> tuple[torch.Tensor, torch.Tensor | None]:
         sr_img, logits = self(self._input(batch), self._depth(batch))
         return sr_img, (logits.argmax(1) if logits is not None else None)
 
-    def _keep_for_grid(self, batch: dict, sr_img: torch.Tensor, pred: torch.Tensor | None) -> None:
-        have = 0 if self._grid_batch is None else self._grid_batch["lr"].shape[0]
-        if have >= self.grid_rows or pred is None:
-            return
-        n = self.grid_rows - have
-        take = {"lr": batch["lr"], "sr": sr_img.clamp(0, 1), "pred": pred, "gt": batch["label"]}
-        take = {k: v[:n].detach().cpu() for k, v in take.items()}
-        names = list(batch.get("name", [f"#{have + i}" for i in range(len(take["lr"]))]))[:n]
-        if self._grid_batch is None:
-            self._grid_batch = {**take, "names": names}
-        else:
-            self._grid_batch = {k: self._grid_batch[k] + names if k == "names" else torch.cat([self._grid_batch[k], take[k]])
-                                for k in self._grid_batch}
-
-    def _render_grid(self, title: str) -> np.ndarray | None:
-        if self._grid_batch is None:
-            return None
-        g, self._grid_batch = self._grid_batch, None
-        self.last_samples = g
-        return qualitative_grid(g["lr"], g["sr"], g["pred"], g["gt"], max_rows=self.grid_rows,
-                                ignore_index=self.ignore_index, title=title)
-
-    def validation_step(self, batch: dict, batch_idx: int) -> None:
+    def validation_step(self, batch: dict, batch_idx: int) -> dict:
         sr_img, pred = self._predict(batch)
         if pred is not None:
             self.val_seg.update(pred, batch["label"])
         if self.scores_sr:
             self.val_psnr.update(sr_img.clamp(0, 1), batch["hr"])
-        if batch_idx == 0 and self.trainer.is_global_zero:
-            self._keep_for_grid(batch, sr_img, pred)
+        return {"sr": sr_img, "pred": pred}  # for the callbacks (the qualitative grid)
 
     def on_validation_epoch_end(self) -> None:
         if self.seg is not None:
@@ -267,18 +222,15 @@ class ULRPipeline(L.LightningModule):
         if self.scores_sr:
             self.log("val/psnr", self.val_psnr.compute(), prog_bar=self.seg is None)
             self.val_psnr.reset()
-        grid = self._render_grid(f"{self.recipe.name} · epoch {self.current_epoch}")
-        if grid is not None:
-            self.last_grid = grid  # GridLogger sends it to the dashboards
 
     def on_test_epoch_start(self) -> None:
-        self._grid_batch, self.test_results, self._test_images = None, {}, 0
+        self.test_results, self._test_images = {}, 0
 
-    def test_step(self, batch: dict, batch_idx: int) -> None:
+    def test_step(self, batch: dict, batch_idx: int) -> dict:
         sr_img, pred = self._predict(batch)
         self.test_metrics.update(sr_img, batch["hr"], pred, batch["label"])
         self._test_images += batch["hr"].shape[0]
-        self._keep_for_grid(batch, sr_img, pred)
+        return {"sr": sr_img, "pred": pred}  # for the callbacks (the test samples)
 
     def on_test_epoch_end(self) -> None:
         images = self.trainer.strategy.reduce(torch.tensor(float(self._test_images), device=self.device),
@@ -289,7 +241,6 @@ class ULRPipeline(L.LightningModule):
             if isinstance(results.get(key), float):
                 self.log(f"test/{key}", results[key])
         self.test_results = results
-        self.last_grid = self._render_grid(f"{self.recipe.name} · test")
 
     # ---- checkpoints hold what trains, not the frozen feature extractor (RADIO-g alone is > 1 GB) ------
     def on_save_checkpoint(self, checkpoint: dict) -> None:

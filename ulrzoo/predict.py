@@ -1,14 +1,18 @@
 """Run an ulrzoo model on images, folders or videos: ULR (16x16) RGB in, semantic map out.
 
-    python -m ulrzoo.predict ckpt=PATH input=IMG|DIR|VIDEO out=DIR [save_sr=true] [save_logits=true]
-                             [save_lr=true] [device=auto|cpu|cuda]
+    python -m ulrzoo.predict ckpt=PATH input=IMG|DIR|VIDEO out=DIR [depth=IMG|DIR] [save_sr=true]
+                             [save_logits=true] [save_lr=true] [device=auto|cpu|cuda]
 
 `ckpt` is a finished run's folder or its `weights.pt` (any pipeline x backbone ulrzoo trained), or the
 authors' checkpoint converted by `python -m ulrzoo.convert ulr2ss`. Per image (or video frame
 `<stem>_f000123`) it writes `<name>_pred.png` (uint8 class ids at the output size), `<name>_vis.png`
 (colourised prediction with a legend of the classes present), and on request `<name>_sr.npy` /
 `<name>_logits.npy` (raw float32 SR image and logits) and `<name>_lr.png` (the ULR input the networks
-saw). It prints one timing line per image (`<name>: 123.4 ms`).
+saw). It prints one timing line per image (`<name>: 123.4 ms`). An unreadable file in a folder is named on
+stderr and skipped; the others are written, and the exit status is 1 at the end.
+
+An RGB-D model (trained with data.depth=true) needs `depth=`: a 16-bit PNG of millimetres per image (a
+folder: paired by file stem), native ULR (16x16) or HR, reduced by the model's own degradation.
 
 Input handling. A native ULR image (16x16, as a ULR camera delivers it) is used as it is. Any other image
 is reduced the way the model was trained: for a run's model, its centre square crop (resized to the run's
@@ -19,13 +23,8 @@ Privacy by construction: the high-resolution input is read only to be reduced to
 and is never written or logged. The only images written are that ULR image (optional), the optional SR
 reconstruction (which the networks compute from the 16x16 image alone) and the label maps.
 
-Preprocessing of a checkpoint with ``degradation.chain == "pil"`` (the authors' released checkpoint)
-follows the authors' inference code exactly: open as RGB; if a side exceeds 384, crop the 384x384
-box at left = (W-384)//2, top = (H-384)//2 (PIL's crop, which pads with black where the box leaves a
-smaller side); PIL bicubic resize to 16x16, then PIL bicubic resize to 96x96; x/255 to [0,1]; generator;
-DeepLab on the raw (unclamped) SR output; argmax. Two cases the authors' code does not define, settled
-here: a native 16x16 image is used as it is (only the bicubic resize to 96), and any other size (neither
-384x384 after the crop nor 16x16) is bicubic-resized straight to 16x16.
+The preprocessing (a run's degradation, the authors' PIL chain) and the forward are
+``ulrzoo.inference``'s: the same path eval, the bench and the coming privacy and navigation code use.
 """
 
 from __future__ import annotations
@@ -34,162 +33,50 @@ import io
 import sys
 import time
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch
 from PIL import Image, ImageDraw
-from torch import nn
 
-from ulrzoo.checkpoint import CheckpointFormatError, LoadedModel, load_checkpoint
+from ulrzoo.checkpoint import load_checkpoint
+from ulrzoo.cli import KeyValueArgs, boolean
 from ulrzoo.data.classes import CLASS_NAMES, PALETTE, colorize
-from ulrzoo.data.degrade import resize
+from ulrzoo.errors import CheckpointFormatError
+from ulrzoo.inference import Inference, prepare_pil, prepare_run, resolve_device  # noqa: F401  (re-exported)
 from ulrzoo.io import atomic_write_bytes
 from ulrzoo.viz import save_image_atomic
 
-__all__ = [
-    "IMAGE_SUFFIXES",
-    "VIDEO_SUFFIXES",
-    "Predictor",
-    "load_predictor",
-    "prepare_pil",
-    "prepare_run",
-    "render_vis",
-    "iter_inputs",
-    "write_outputs",
-    "parse_args",
-    "UsageError",
-    "main",
-]
+__all__ = ["IMAGE_SUFFIXES", "VIDEO_SUFFIXES", "ARGS", "load_predictor", "prepare_pil", "render_vis",
+           "iter_inputs", "write_outputs", "main"]
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov")
 
-USAGE = """usage: python -m ulrzoo.predict ckpt=PATH input=IMG|DIR|VIDEO out=DIR [save_sr=true] [save_logits=true]
-                               [save_lr=true] [device=auto|cpu|cuda]
-  ckpt    an ulrzoo inference checkpoint (python -m ulrzoo.convert ulr2ss SRC OUT makes one)
-  input   an image (.png/.jpg/.jpeg), a folder of them, or a video (.mp4/.avi/.mov)
-  out     output folder (<name>_pred.png, <name>_vis.png, optional <name>_sr.npy/_logits.npy/_lr.png)"""
-
-_BOOL = {"true": True, "1": True, "yes": True, "false": False, "0": False, "no": False}
-_REQUIRED = ("ckpt", "input", "out")
-_DEFAULTS: dict[str, Any] = {"save_sr": False, "save_logits": False, "save_lr": False, "device": "auto"}
-
-
-class UsageError(ValueError):
-    """Bad command-line arguments (exit status 2)."""
-
-
-def _to_rgb_pil(image: Image.Image | np.ndarray) -> Image.Image:
-    if isinstance(image, Image.Image):
-        return image if image.mode == "RGB" else image.convert("RGB")
-    if isinstance(image, np.ndarray):
-        if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
-            raise ValueError(f"predict: expected an (H, W, 3) uint8 RGB array, got dtype {image.dtype} "
-                             f"shape {image.shape}; convert it (e.g. np.asarray(img.convert('RGB')))")
-        return Image.fromarray(image, mode="RGB")
-    raise TypeError(f"predict: expected a PIL.Image or an (H, W, 3) uint8 numpy array, got {type(image).__name__}")
+ARGS = KeyValueArgs(
+    "python -m ulrzoo.predict",
+    required={"ckpt": "a run folder or its weights.pt, or a converted authors' checkpoint "
+                      "(python -m ulrzoo.convert ulr2ss SRC OUT)",
+              "input": "an image (.png/.jpg/.jpeg), a folder of them, or a video (.mp4/.avi/.mov)",
+              "out": "output folder (<name>_pred.png, <name>_vis.png, optional <name>_sr.npy/_logits.npy/_lr.png)"},
+    optional={"depth": ("", "RGB-D models: a 16-bit depth PNG in mm, or a folder of them paired by stem"),
+              "save_sr": (False, "also write the SR image (<name>_sr.npy)"),
+              "save_logits": (False, "also write the logits (<name>_logits.npy)"),
+              "save_lr": (False, "also write the ULR input (<name>_lr.png)"),
+              "device": ("auto", "auto | cpu | cuda[:N]")},
+    types={"save_sr": boolean, "save_logits": boolean, "save_lr": boolean}, overrides=False)
 
 
-def prepare_pil(image: Image.Image | np.ndarray, lr_size: int = 16, sr_in: int = 96,
-                hr: int = 384) -> tuple[np.ndarray, torch.Tensor]:
-    """The authors' PIL chain: (16x16x3 uint8 ULR image, (1, 3, sr_in, sr_in) float generator input in [0,1]).
-
-    See the module docstring for the crop rule and the two sizes the authors' code leaves open.
-    """
-    img = _to_rgb_pil(image)
-    if img.width > hr or img.height > hr:
-        left, top = (img.width - hr) // 2, (img.height - hr) // 2
-        img = img.crop((left, top, left + hr, top + hr))
-    lr = img if img.size == (lr_size, lr_size) else img.resize((lr_size, lr_size), Image.BICUBIC)
-    del img  # the HR image goes no further than this line
-    up = lr.resize((sr_in, sr_in), Image.BICUBIC)
-    gen_input = torch.from_numpy(np.array(up, dtype=np.uint8)).permute(2, 0, 1).float().div(255).unsqueeze(0)
-    return np.array(lr, dtype=np.uint8), gen_input
-
-
-def prepare_run(image: Image.Image | np.ndarray, model: LoadedModel) -> tuple[np.ndarray, torch.Tensor]:
-    """A run's own chain: (ULR image uint8 (h, w, 3), (1, 3, h, w) float network input in [0, 1]).
-
-    A native ULR image (the run's LR size) is used as it is. Any other image becomes the run's HR view
-    the way the data were prepared: the centre square crop, resized (PIL bicubic) to the HR size when it
-    is not that size already; then the run's own degradation (method, LR size, 8-bit quantization).
-    """
-    img = _to_rgb_pil(image)
-    if img.size == (model.lr_size, model.lr_size):
-        lr = torch.from_numpy(np.array(img, dtype=np.uint8)).permute(2, 0, 1).float().div(255)
-    else:
-        side = min(img.size)
-        left, top = (img.width - side) // 2, (img.height - side) // 2
-        img = img.crop((left, top, left + side, top + side))
-        if side != model.hr_size:
-            img = img.resize((model.hr_size, model.hr_size), Image.BICUBIC)
-        hr = torch.from_numpy(np.array(img, dtype=np.uint8)).permute(2, 0, 1).float().div(255)
-        del img  # the HR image goes no further than its degradation
-        lr = model.degradation(hr)
-    lr_u8 = (lr.clamp(0, 1) * 255).round().to(torch.uint8).permute(1, 2, 0).numpy()
-    return lr_u8, lr.unsqueeze(0)
-
-
-@dataclass
-class Predictor:
-    """A loaded model with its preprocessing; `predict` maps one RGB image to its maps."""
-
-    model: LoadedModel
-    device: torch.device
-
-    @property
-    def degradation(self) -> Mapping[str, Any]:
-        return self.model.pil if self.model.chain == "pil" else {"lr_size": self.model.lr_size,
-                                                                  "degradation": repr(self.model.degradation)}
-
-    def predict(self, image: Image.Image | np.ndarray) -> dict[str, np.ndarray]:
-        """One image -> dict(pred uint8 (H, W), sr float32 (3, H, W), logits float32 (C, H, W),
-        lr uint8 (h, w, 3), gen_input float32 (3, h', w') (what the SR network saw)); H = W = the output size."""
-        m = self.model
-        if m.chain == "pil":
-            d = m.pil
-            lr, net_input = prepare_pil(image, int(d["lr_size"]), int(d["sr_in"]), int(d["hr"]))
-        else:
-            lr, net_input = prepare_run(image, m)
-            if m.sr_in is not None and tuple(net_input.shape[-2:]) != (m.sr_in, m.sr_in):
-                net_input = resize(net_input, m.sr_in, "bicubic")  # as ULRPipeline.super_resolve does
-        with torch.inference_mode():
-            sr = m.sr(net_input.to(self.device))
-            logits = m.seg(sr)
-            pred = logits.argmax(dim=1)
-        return {
-            "pred": pred[0].to(torch.uint8).cpu().numpy(),
-            "sr": sr[0].float().cpu().numpy(),
-            "logits": logits[0].float().cpu().numpy(),
-            "lr": lr,
-            "gen_input": net_input[0].numpy(),
-        }
-
-
-def _resolve_device(device: str | torch.device) -> torch.device:
-    if str(device) == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    device = torch.device(device)
-    if device.type == "cuda" and not torch.cuda.is_available():
-        raise ValueError("predict: device=cuda requested but no CUDA device is available; use device=cpu")
-    return device
-
-
-def load_predictor(ckpt: str | Path, device: str | torch.device = "cpu") -> Predictor:
-    """Load a model file (a run's weights.pt or folder, or a converted inference checkpoint) into a Predictor."""
+def load_predictor(ckpt: str | Path, device: str | torch.device = "cpu") -> Inference:
+    """Load a model file (a run's weights.pt or folder, or a converted inference checkpoint) for inference."""
     try:
-        model = load_checkpoint(ckpt)
+        loaded = load_checkpoint(ckpt)
     except CheckpointFormatError as err:
         raise ValueError(f"predict: {err}") from err
-    if model.seg is None:
-        raise ValueError(f"predict: {model.path} is an SR-only model ({model.pipeline}); predict needs a segmenter")
-    device = _resolve_device(device)
-    model.sr.to(device)
-    model.seg.to(device)
-    return Predictor(model, device)
+    if loaded.seg is None:
+        raise ValueError(f"predict: {loaded.path} is an SR-only model ({loaded.pipeline}); predict needs a segmenter")
+    device = resolve_device(device)
+    return Inference(loaded.model.to(device), loaded.preprocess, device)
 
 
 _SWATCH, _ROW, _ENTRY_W = 12, 18, 128
@@ -244,6 +131,14 @@ def _open_image(path: Path) -> Image.Image:
         raise ValueError(f"predict: cannot read image {path}: {err}") from err
 
 
+def _open_or_error(path: Path) -> Image.Image | ValueError:
+    """A folder's image, or the error that names it: one unreadable file must not stop the others."""
+    try:
+        return _open_image(path)
+    except ValueError as err:
+        return err
+
+
 def _folder_images(folder: Path) -> list[tuple[str, Path]]:
     files = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES)
     if not files:
@@ -254,11 +149,12 @@ def _folder_images(folder: Path) -> list[tuple[str, Path]]:
 
 
 def iter_inputs(path: str | Path) -> tuple[int | None, Iterator[tuple[str, Image.Image]]]:
-    """(count or None, iterator of (output name, RGB PIL image)) for an image, a folder or a video."""
+    """(count or None, iterator of (output name, RGB PIL image)) for an image, a folder or a video; in a folder,
+    an unreadable file yields its ValueError in place of the image."""
     path = Path(path)
     if path.is_dir():
         items = _folder_images(path)
-        return len(items), ((name, _open_image(p)) for name, p in items)
+        return len(items), ((name, _open_or_error(p)) for name, p in items)
     if not path.is_file():
         raise FileNotFoundError(f"predict: input not found: {path}")
     suffix = path.suffix.lower()
@@ -289,65 +185,66 @@ def iter_inputs(path: str | Path) -> tuple[int | None, Iterator[tuple[str, Image
                      f"a folder of them, or a video ({', '.join(VIDEO_SUFFIXES)})")
 
 
-def parse_args(argv: list[str]) -> dict[str, Any]:
-    """key=value arguments -> settings dict; raises UsageError on anything malformed, unknown or missing."""
-    settings: dict[str, Any] = dict(_DEFAULTS)
-    seen: set[str] = set()
-    for arg in argv:
-        key, sep, value = arg.partition("=")
-        if not sep or not key:
-            raise UsageError(f"argument {arg!r} is not key=value")
-        if key not in _REQUIRED and key not in _DEFAULTS:
-            raise UsageError(f"unknown argument {key!r} (known: {', '.join(_REQUIRED + tuple(_DEFAULTS))})")
-        if key in seen:
-            raise UsageError(f"argument {key!r} given twice")
-        seen.add(key)
-        if key.startswith("save_"):
-            if value.lower() not in _BOOL:
-                raise UsageError(f"{key} must be true or false, got {value!r}")
-            settings[key] = _BOOL[value.lower()]
-        elif key == "device":
-            if value not in ("auto", "cpu", "cuda") and not value.startswith("cuda:"):
-                raise UsageError(f"device must be auto, cpu or cuda[:N], got {value!r}")
-            settings[key] = value
-        else:
-            if not value:
-                raise UsageError(f"{key} needs a value")
-            settings[key] = value
-    missing = [k for k in _REQUIRED if k not in seen]
-    if missing:
-        raise UsageError(f"missing required argument{'s' if len(missing) > 1 else ''}: {', '.join(missing)}")
-    return settings
+def _depth_lookup(depth: str) -> callable:
+    """name -> the (H, W) uint16 depth frame in mm for that image (a file for one image, a folder by stem)."""
+    path = Path(depth)
+    if path.is_dir():
+        files = {p.stem: p for p in path.iterdir() if p.suffix.lower() == ".png"}
+    elif path.is_file():
+        files = None
+    else:
+        raise FileNotFoundError(f"predict: depth not found: {path}")
+
+    def lookup(name: str) -> np.ndarray:
+        file = path if files is None else files.get(name)
+        if file is None:
+            raise ValueError(f"predict: no depth frame {name}.png in {path} (depth frames pair with images by stem)")
+        with Image.open(file) as img:
+            array = np.array(img)
+        if array.ndim != 2 or array.dtype not in (np.uint16, np.int32, np.uint8):
+            raise ValueError(f"predict: {file} is not a single-channel depth PNG (got {array.dtype} {array.shape})")
+        return array
+
+    return lookup
 
 
 def main(argv: list[str] | None = None) -> int:
-    """CLI entry; returns the exit status (0 ok, 1 runtime error, 2 usage error)."""
-    argv = sys.argv[1:] if argv is None else argv
-    if any(a in ("-h", "--help", "help") for a in argv):
-        print(USAGE)
-        return 0
-    try:
-        settings = parse_args(argv)
-    except UsageError as err:
-        print(f"error: {err}\n{USAGE}", file=sys.stderr)
-        return 2
+    """CLI entry; returns the exit status (0 ok, 1 runtime error or a skipped file, 2 usage error)."""
+    parsed = ARGS.parse(sys.argv[1:] if argv is None else argv)
+    if isinstance(parsed, int):
+        return parsed
+    settings, _ = parsed
     from tqdm import tqdm
 
+    failed: list[str] = []
     try:
         total, items = iter_inputs(settings["input"])
         predictor = load_predictor(settings["ckpt"], settings["device"])
+        depth_of = _depth_lookup(settings["depth"]) if settings["depth"] else None
+        if predictor.model.use_depth and depth_of is None:
+            raise ValueError("predict: this model segments RGB-D input (trained with data.depth=true); give "
+                             "depth=FILE|DIR (16-bit PNG in millimetres, paired with the images by stem)")
         out_dir = Path(settings["out"])
         out_dir.mkdir(parents=True, exist_ok=True)
         for name, image in tqdm(items, total=total, desc="predict", unit="img", file=sys.stderr):
-            start = time.perf_counter()
-            result = predictor.predict(image)
-            if predictor.device.type == "cuda":
-                torch.cuda.synchronize(predictor.device)
-            elapsed_ms = (time.perf_counter() - start) * 1000
-            write_outputs(out_dir, name, result, settings["save_sr"], settings["save_logits"], settings["save_lr"])
-            tqdm.write(f"{name}: {elapsed_ms:.1f} ms", file=sys.stdout)
+            try:
+                if isinstance(image, Exception):
+                    raise image
+                start = time.perf_counter()
+                result = predictor(image, depth_of(name) if depth_of and predictor.model.use_depth else None)
+                if predictor.device.type == "cuda":
+                    torch.cuda.synchronize(predictor.device)
+                elapsed_ms = (time.perf_counter() - start) * 1000
+                write_outputs(out_dir, name, result, settings["save_sr"], settings["save_logits"], settings["save_lr"])
+                tqdm.write(f"{name}: {elapsed_ms:.1f} ms", file=sys.stdout)
+            except (ValueError, OSError) as err:  # one bad file: name it, keep going with the others
+                failed.append(name)
+                tqdm.write(f"error: {name}: {err}", file=sys.stderr)
     except (FileNotFoundError, ValueError, TypeError, RuntimeError) as err:
         print(f"error: {err}", file=sys.stderr)
+        return 1
+    if failed:
+        print(f"error: {len(failed)} input(s) failed and were skipped: {', '.join(failed)}", file=sys.stderr)
         return 1
     return 0
 

@@ -1,4 +1,4 @@
-"""Orchestration of one run: stages -> data -> parts -> fit -> test on the best checkpoint -> outputs.
+"""Orchestration of one run: plan -> stages -> data -> parts -> fit -> test on the best checkpoint -> outputs.
 
 A stage (hr_seg, sr_pretrain) goes through the same `execute` as any run, inside the stage cache.
 """
@@ -10,25 +10,23 @@ import time
 from pathlib import Path
 
 import lightning as L
-import numpy as np
-import torch
 from hydra.utils import instantiate
-from lightning.pytorch.callbacks import ModelCheckpoint
 from omegaconf import DictConfig, OmegaConf
-from PIL import Image
 from torch import nn
 
 from ulrzoo import __version__
-from ulrzoo.callbacks import AtomicCheckpointIO, GridLogger, LabelledProgressBar
+from ulrzoo.callbacks import AtomicCheckpointIO, SampleGrid
 from ulrzoo.checkpoint import build_sr_part, instantiate_part, run_identity, run_weights_file
 from ulrzoo.config import ConfigError, validate
 from ulrzoo.data.classes import CLASS_NAMES
+from ulrzoo.identity import STAGE_INHERITED_ROOTS, stage_run_accepts
 from ulrzoo.io import atomic_torch_save, atomic_write_bytes, atomic_write_json, atomic_write_text, safe_torch_load
 from ulrzoo.loggers import finish_wandb, make_loggers
-from ulrzoo.metrics.efficiency import count_parameters, flops_per_image, time_inference
+from ulrzoo.metrics.efficiency import efficiency
 from ulrzoo.metrics.semantic import SegMetrics
-from ulrzoo.pipeline import Recipe, ULRPipeline
-from ulrzoo.stages import INHERITED_ROOTS, STAGE_FOR_PART, StageRecord, ensure_stage, override_root
+from ulrzoo.pipeline import ULRPipeline
+from ulrzoo.plan import Plan
+from ulrzoo.stages import StageRecord, ensure_stage
 from ulrzoo.summary import format_summary
 
 build = instantiate_part  # a config part -> its object, without the framework-only keys
@@ -46,52 +44,49 @@ def _load_part(part: nn.Module, name: str, record: StageRecord) -> None:
                            f"model: {err}") from err
 
 
-def resolve_stages(cfg: DictConfig, overrides: list[str]) -> dict[str, StageRecord]:
-    """Train (or reuse) the stages this pipeline takes parts from."""
-    records = {}
-    for part, stage in STAGE_FOR_PART.items():
-        if cfg.pipeline[f"{part}_from"] == "stage":
-            records[part] = ensure_stage(stage, overrides, cfg.paths.cache_dir, train=execute,
-                                         retrain=bool(cfg.stage.retrain), needed_by=f"{cfg.pipeline.name} for {part}")
-    return records
+def resolve_stages(cfg: DictConfig, overrides: list[str], plan: Plan | None = None) -> dict[str, StageRecord]:
+    """Train (or reuse) the stages this pipeline takes parts from (the plan's ``stage_parts``)."""
+    plan = plan or Plan.from_config(cfg, overrides)
+    return {part: ensure_stage(stage, overrides, cfg.paths.cache_dir, train=execute, retrain=bool(cfg.stage.retrain),
+                               needed_by=f"{cfg.pipeline.name} for {part}")
+            for part, stage in plan.stage_parts.items()}
 
 
-def build_module(cfg: DictConfig, stages: dict[str, StageRecord]) -> ULRPipeline:
-    p = cfg.pipeline
+def build_module(cfg: DictConfig, stages: dict[str, StageRecord], plan: Plan | None = None) -> ULRPipeline:
+    """The LightningModule of a run: the parts the plan names, loaded from their stages."""
+    plan = plan or Plan.from_config(cfg)
     sr, sr_in = build_sr_part(cfg)
-    if p.sr_from == "stage":
+    if plan.parts["sr"].source == "stage":
         _load_part(sr, "sr", stages["sr"])
-    seg = None if p.seg_from == "none" else build(cfg.seg)
-    if p.seg_from == "stage":
+    seg = build(cfg.seg) if plan.builds("seg") else None
+    if plan.builds("seg") and plan.parts["seg"].source == "stage":
         _load_part(seg, "seg", stages["seg"])
-    recipe = Recipe.from_config(p)
-    uses_afe = any(k in recipe.sr_weights for k in ("fea", "percep"))
     return ULRPipeline(
-        sr=sr, seg=seg, recipe=recipe,
-        disc=build(cfg.disc) if "adv" in recipe.sr_weights else None,
-        afe=build(cfg.afe) if uses_afe else None,
+        sr=sr, seg=seg, recipe=plan.recipe,
+        disc=build(cfg.disc) if plan.builds("disc") else None,
+        afe=build(cfg.afe) if plan.builds("afe") else None,
         sr_in_size=sr_in, num_classes=int(cfg.num_classes), ignore_index=int(cfg.ignore_index),
-        count_background=bool(cfg.count_background), lr=float(cfg.optim.lr), betas=tuple(cfg.optim.betas),
-        weight_decay=float(cfg.optim.weight_decay), grid_rows=int(cfg.grid_rows),
-        use_depth=bool(cfg.data.get("depth", False)) and seg is not None,
+        count_background=bool(cfg.count_background), optimizer=instantiate(cfg.optim), use_depth=plan.use_depth,
         test_metric_args=dict(lpips_weights=cfg.metrics.lpips_weights, fid_weights=cfg.metrics.fid_weights),
     )
 
 
-def make_trainer(cfg: DictConfig, run_dir: Path, label: str, recipe: Recipe, loggers) -> tuple[L.Trainer, ModelCheckpoint]:
-    ckpt = ModelCheckpoint(
-        dirpath=str(run_dir / "checkpoints"), filename="best", monitor=recipe.monitor, mode="max",
-        save_top_k=1, save_last=True, every_n_train_steps=cfg.checkpoint.every_n_train_steps,
-    )
-    args = OmegaConf.to_container(cfg.trainer, resolve=True)
-    if int(args.get("devices", 1) or 1) > 1 and args.get("strategy") in (None, "auto"):
-        args["strategy"] = "ddp_find_unused_parameters_true"  # frozen parts and the discriminator skip some steps
-    callbacks = [ckpt] + ([LabelledProgressBar(label)] if args.get("enable_progress_bar", True) else [])
-    if cfg.logger.wandb.log_images and (cfg.logger.wandb.enabled or cfg.logger.tensorboard):
-        callbacks.append(GridLogger())
-    trainer = L.Trainer(**args, default_root_dir=str(run_dir), logger=loggers, callbacks=callbacks,
-                        plugins=[AtomicCheckpointIO()])
-    return trainer, ckpt
+def make_trainer(cfg: DictConfig, run_dir: Path, label: str, loggers) -> tuple[L.Trainer, dict]:
+    """The Trainer and its callbacks (``conf/trainer``, ``conf/callbacks``), built by instantiate."""
+    c = cfg.callbacks
+    checkpoints = str(run_dir / "checkpoints")
+    callbacks = {"checkpoint": instantiate(c.checkpoint, dirpath=checkpoints),  # best before last: their order
+                 "last_checkpoint": instantiate(c.last_checkpoint, dirpath=checkpoints),
+                 "rng_state": instantiate(c.rng_state),
+                 "samples": instantiate(c.samples) if c.get("samples") else SampleGrid(rows=0)}
+    if c.get("progress_bar") and cfg.trainer.get("enable_progress_bar", True):
+        callbacks["progress_bar"] = instantiate(c.progress_bar, label=label)
+    extra = {}
+    if int(cfg.trainer.get("devices", 1) or 1) > 1 and cfg.trainer.get("strategy") in (None, "auto"):
+        extra["strategy"] = "ddp_find_unused_parameters_true"  # frozen parts and the discriminator skip some steps
+    trainer = instantiate(cfg.trainer, **extra, default_root_dir=str(run_dir), logger=loggers,
+                          callbacks=list(callbacks.values()), plugins=[AtomicCheckpointIO()])
+    return trainer, callbacks
 
 
 def location_prior_scores(cfg: DictConfig, datamodule) -> dict:
@@ -105,66 +100,15 @@ def location_prior_scores(cfg: DictConfig, datamodule) -> dict:
     return {k: m[k] for k in ("mIoU", "mAcc", "per_class_iou", "pixel_acc")}
 
 
-def _save_samples(samples: dict | None, path: Path, with_sr: bool) -> str | None:
-    """The first test images as uint8 arrays (names, lr, sr, pred, label): what the report's qualitative grid shows.
-
-    ``sr`` is left out when the pipeline has no SR step (the HR stage segments the HR image itself)."""
-    if samples is None:
-        return None
-    import io
-
-    def u8(image: torch.Tensor):
-        return (image.float().clamp(0, 1) * 255).round().to(torch.uint8).numpy()
-
-    arrays = {"names": np.asarray(samples["names"], dtype=str), "lr": u8(samples["lr"]),
-              "pred": samples["pred"].to(torch.uint8).numpy(), "label": samples["gt"].clamp(0, 255).to(torch.uint8).numpy()}
-    if with_sr:
-        arrays["sr"] = u8(samples["sr"])
-    buf = io.BytesIO()
-    np.savez_compressed(buf, **arrays)
-    atomic_write_bytes(path, buf.getvalue())
-    return str(path)
-
-
-def _save_grid(grid, path: Path) -> str | None:
-    if grid is None:
-        return None
-    import io
-
-    buf = io.BytesIO()
-    Image.fromarray(grid).save(buf, format="PNG")
-    atomic_write_bytes(path, buf.getvalue())
-    return str(path)
-
-
-SCORED_IMAGE = {  # what the image metrics (PSNR, SSIM, LPIPS, FID, MPICD) score against the HR image
-    "identity": None,
-    "bicubic": "the bicubic upsampling of the LR input (no SR network)",
-    "init": "the SR network's output",
-    "stage": "the SR network's output",
-}
-
-
-def efficiency(module: ULRPipeline, datamodule, device: torch.device) -> dict:
-    """Inference seconds per image (batch 1, LR -> HR logits, median after warm-up), FLOPs and parameters."""
+def _first_test_batch(module: ULRPipeline, datamodule):
     batch = next(iter(datamodule.test_dataloader()))
-    x = module._input(batch)[:1].to(device)
     depth = module._depth(batch)
-    depth = None if depth is None else depth[:1].to(device)
-    module.eval().to(device)
-    run = lambda inp: module(inp, depth)  # noqa: E731
-    deploy = [m for m in (module.sr, module.seg) if m is not None]
-    return {
-        "seconds_per_image": time_inference(run, x, warmup=2, repeats=5, device=device)["median_s"],
-        "flops_per_image": flops_per_image(run, x),
-        "params": {k: sum(count_parameters(m)[k] for m in deploy) for k in ("total", "trainable")},
-        "device": str(device),
-    }
+    return module._input(batch)[:1], None if depth is None else depth[:1]
 
 
 def execute(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = None) -> dict:
     """Run one pipeline (or stage) into `run_dir`; returns the results that results.json holds."""
-    validate(cfg)
+    plan = validate(cfg, overrides or [])
     run_dir = Path(run_dir)
     results_path = run_dir / "results.json"
     if results_path.exists() and not cfg.retrain:
@@ -173,33 +117,34 @@ def execute(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = 
         return results
 
     t_start = time.perf_counter()
-    stages = resolve_stages(cfg, overrides or [])
+    stages = resolve_stages(cfg, overrides or [], plan)
     t_stages = time.perf_counter() - t_start
 
     run_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_text(run_dir / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
     L.seed_everything(int(cfg.seed), workers=True, verbose=False)
     datamodule = instantiate(cfg.data)
-    module = build_module(cfg, stages)
+    module = build_module(cfg, stages, plan)
     p = cfg.pipeline
     label = f"{'stage ' if p.is_stage else ''}{p.name}" + ("" if p.is_stage else f" × {cfg.seg.name}")
     loggers = make_loggers(cfg, run_dir, group=f"stages-{cfg.scale.name}" if p.is_stage else None)
     try:
-        trainer, ckpt = make_trainer(cfg, run_dir, label, module.recipe, loggers)
+        trainer, callbacks = make_trainer(cfg, run_dir, label, loggers)
+        ckpt, last_ckpt = callbacks["checkpoint"], callbacks["last_checkpoint"]
         t0 = time.perf_counter()
-        trained = bool(module.recipe.train) and int(p.max_epochs) > 0
+        trained = plan.trains and int(p.max_epochs) > 0
         best = None
         if trained:
             last = run_dir / "checkpoints" / "last.ckpt"
             trainer.fit(module, datamodule=datamodule, ckpt_path=str(last) if last.exists() else None)
-            best = ckpt.best_model_path or ckpt.last_model_path or (str(last) if last.exists() else None)
+            best = ckpt.best_model_path or last_ckpt.last_model_path or (str(last) if last.exists() else None)
             if best:
                 module.load_state_dict(module.with_frozen_extractor(safe_torch_load(best)["state_dict"]))
         t_fit = time.perf_counter() - t0
 
         t0 = time.perf_counter()
         trainer.test(module, datamodule=datamodule, verbose=False)
-        test = {**module.test_results, "class_names": list(CLASS_NAMES), "scored_image": SCORED_IMAGE[p.sr_from]}
+        test = {**module.test_results, "class_names": list(CLASS_NAMES), "scored_image": plan.scored_image}
         t_test = time.perf_counter() - t0
         prior = location_prior_scores(cfg, datamodule) if module.seg is not None else None
 
@@ -207,7 +152,9 @@ def execute(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = 
             return {"test": test}
         weights_path = atomic_torch_save(run_dir / "weights.pt",
                                         run_weights_file(module.export_weights(), cfg, overrides))
-        cost = efficiency(module, datamodule, trainer.strategy.root_device)
+        x, depth = _first_test_batch(module, datamodule)
+        cost = efficiency(module.model, x, depth, trainer.strategy.root_device)
+        grid, samples = callbacks["samples"].save(run_dir, with_sr=module.scores_sr)
         results = {
             "run": {**run_identity(cfg, overrides), "dir": str(run_dir), "ulrzoo_version": __version__},
             "test": test,
@@ -215,11 +162,11 @@ def execute(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = 
                     "best": None if ckpt.best_model_score is None else float(ckpt.best_model_score)},
             "prior": prior,
             "stages": {part: r.to_dict() for part, r in stages.items()},
-            "checkpoints": {"best": best, "last": ckpt.last_model_path or None, "weights": str(weights_path)},
+            "checkpoints": {"best": best, "last": last_ckpt.last_model_path or None, "weights": str(weights_path)},
             "params": cost.pop("params"),
             "efficiency": cost,
-            "qualitative": _save_grid(module.last_grid, run_dir / "qualitative.png"),
-            "samples": _save_samples(module.last_samples, run_dir / "samples.npz", module.scores_sr),
+            "qualitative": grid,
+            "samples": samples,
             "wall_seconds": {"stages": round(t_stages, 2), "fit": round(t_fit, 2), "test": round(t_test, 2),
                              "total": round(time.perf_counter() - t_start, 2)},
         }
@@ -229,10 +176,6 @@ def execute(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = 
         finish_wandb()
 
 
-# Overrides a run of a stage by name may carry besides the inherited ones: they do not change what trains.
-_STAGE_RUN_EXTRAS = {"zoo", "sweep", "retrain", "stage", "hydra", "grid_rows"}
-
-
 def stage_as_run(cfg: DictConfig, run_dir: str | Path, overrides: list[str]) -> dict:
     """A stage asked for by name (PP-384 is the HR stage tested on HR input): trained in, or reused from, the
     stage cache exactly as for the runs that need it, so a sweep trains it once; the run folder shows it
@@ -240,12 +183,11 @@ def stage_as_run(cfg: DictConfig, run_dir: str | Path, overrides: list[str]) -> 
     run_dir = Path(run_dir)
     if (run_dir / "results.json").exists() and not cfg.retrain:
         return {**json.loads((run_dir / "results.json").read_text()), "reused": True}
-    ignored = [o for o in overrides if override_root(o) not in INHERITED_ROOTS | _STAGE_RUN_EXTRAS
-               and o.lstrip("+") != f"pipeline={cfg.pipeline.name}"]
+    ignored = [o for o in overrides if not stage_run_accepts(o, cfg.pipeline.name)]
     if ignored:
         raise ConfigError(f"{ignored}: a stage run ({cfg.pipeline.name}) takes only the overrides its cache key "
-                          f"covers ({', '.join(sorted(INHERITED_ROOTS))}); e.g. scale.epochs.{cfg.pipeline.name}=N "
-                          "sets its length")
+                          f"covers ({', '.join(sorted(STAGE_INHERITED_ROOTS))}); e.g. "
+                          f"scale.epochs.{cfg.pipeline.name}=N sets its length")
     record = ensure_stage(cfg.pipeline.name, overrides, cfg.paths.cache_dir, train=execute,
                           retrain=bool(cfg.retrain or cfg.stage.retrain), needed_by="this run")
     source = Path(record.dir)
@@ -264,9 +206,8 @@ def stage_as_run(cfg: DictConfig, run_dir: str | Path, overrides: list[str]) -> 
 def main(cfg: DictConfig, overrides: list[str], run_dir: str | Path) -> dict:
     """The CLI's run: execute (a stage through its cache) and print the one-screen summary (its last line
     names results.json)."""
-    validate(cfg)
+    validate(cfg, overrides)
     results = (stage_as_run if cfg.pipeline.is_stage else execute)(cfg, run_dir, overrides)
     if "run" in results:  # rank 0 (other DDP ranks return only their test share)
         print(format_summary(results), flush=True)
     return results
-

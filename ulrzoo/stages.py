@@ -1,31 +1,26 @@
 """Prerequisite stages (hr_seg, sr_pretrain): memoized runs, keyed by the hash of their resolved config.
 
 A stage is an ordinary run of this framework composed with `+pipeline=<stage>` and the run's own data,
-degradation, model, scale and seed overrides. Its folder `<cache_dir>/<stage>-<key>/` is complete once
-`stage.json` exists; a file lock makes concurrent runs (sweep jobs) train each stage once.
+degradation, model, scale and seed overrides (``ulrzoo.plan.stage_overrides``; the key: ``plan.stage_key``).
+Its folder `<cache_dir>/<stage>-<key>/` is complete once `stage.json` exists; a file lock makes concurrent
+runs (sweep jobs) train each stage once.
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
 import shutil
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Callable
 
 from filelock import FileLock
 from omegaconf import DictConfig, OmegaConf
 
-from ulrzoo.config import compose
+from ulrzoo.compose import compose
 from ulrzoo.io import atomic_write_json
-
-STAGE_FORMAT = 1  # bump when stage artifacts change meaning: every key changes with it
-STAGE_FOR_PART = {"sr": "sr_pretrain", "seg": "hr_seg"}
-# Overrides a stage inherits from the run that needs it; everything else (pipeline, disc, afe, ...) is the run's own.
-INHERITED_ROOTS = {"data", "degrade", "scale", "seed", "sr", "seg", "trainer", "paths", "logger", "num_classes",
-                   "ignore_index", "count_background", "optim", "checkpoint", "weights", "metrics"}
+from ulrzoo.plan import STAGE_FOR_PART, stage_key, stage_overrides  # noqa: F401  (STAGE_FOR_PART re-exported)
 
 
 @dataclass
@@ -39,33 +34,6 @@ class StageRecord:
 
     def to_dict(self) -> dict:
         return asdict(self)
-
-
-def override_root(override: str) -> str:
-    key = override.split("=", 1)[0].lstrip("+~")
-    return key.split(".", 1)[0].split("/", 1)[0]
-
-
-def stage_overrides(run_overrides: list[str], stage: str) -> list[str]:
-    kept = [o for o in run_overrides if override_root(o) in INHERITED_ROOTS]
-    # A stage trains on one device: a DDP launch inside a run's stage resolution would re-enter it.
-    return kept + [f"+pipeline={stage}", "trainer.devices=1"]
-
-
-def stage_key(cfg: DictConfig) -> str:
-    """sha256 over the resolved config parts that determine the stage's result (pipeline.key_parts)."""
-    picked = {}
-    for part in cfg.pipeline.key_parts:
-        node = OmegaConf.select(cfg, part)
-        picked[part] = OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else node
-    for part in cfg.pipeline.get("key_ignore", []):
-        root, _, leaf = part.rpartition(".")
-        holder = picked.get(root) if root else picked
-        if isinstance(holder, dict):
-            holder.pop(leaf, None)
-    picked["format"] = STAGE_FORMAT
-    blob = json.dumps(picked, sort_keys=True, default=str)
-    return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
 
 def ensure_stage(

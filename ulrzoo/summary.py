@@ -33,7 +33,8 @@ def format_summary(results: dict) -> str:
         lines.append(f"image ({test['scored_image']})   SSIM {_f(test['ssim'])}   MPICD {_f(test.get('MPICD'))}"
                      f"   LPIPS {_f(test.get('lpips'))}   FID {_f(test.get('fid'))}")
     if prior:
-        lines.append(f"location prior      mIoU {_f(prior['mIoU'])}   mAcc {_f(prior['mAcc'])}   (most frequent train class per pixel)")
+        lines.append(f"location prior      mIoU {_f(prior['mIoU'])}   mAcc {_f(prior['mAcc'])}   "
+                     "(most frequent train class per pixel)")
     if test.get("per_class_iou"):
         lines.append("per-class IoU:")
         cells = [f"{n:>10} {_f(v)}" for n, v in zip(test["class_names"], test["per_class_iou"])]

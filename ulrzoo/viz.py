@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,6 +21,7 @@ from matplotlib.patches import Patch
 from PIL import Image
 
 from ulrzoo.data.classes import CLASS_NAMES, NUM_CLASSES, PALETTE, colorize
+from ulrzoo.io import atomic_write
 
 __all__ = ["COLUMN_TITLES", "GridLayout", "grid_layout", "qualitative_grid", "save_image_atomic",
            "upsample_nearest"]
@@ -205,8 +205,7 @@ def qualitative_grid(
 
 
 def save_image_atomic(path: str | os.PathLike, array: np.ndarray) -> Path:
-    """Write an (H, W, 3) or (H, W) uint8 array as an image (format from the suffix, e.g. .png)
-    without ever leaving a half-written file: write a temp file in the same folder, then os.replace."""
+    """Write an (H, W, 3) or (H, W) uint8 array as an image (format from the suffix, e.g. .png), atomically."""
     array = np.asarray(array)
     if array.dtype != np.uint8 or array.ndim not in (2, 3) or (array.ndim == 3 and array.shape[2] not in (3, 4)):
         raise ValueError(f"save_image_atomic: expected an (H, W), (H, W, 3) or (H, W, 4) uint8 array, "
@@ -216,14 +215,5 @@ def save_image_atomic(path: str | os.PathLike, array: np.ndarray) -> Path:
     fmt = Image.registered_extensions().get(suffix)
     if fmt is None:
         raise ValueError(f"save_image_atomic: unknown image suffix {target.suffix!r} in {target} (use .png)")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            Image.fromarray(array).save(handle, format=fmt)
-        os.replace(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write(target, lambda handle: Image.fromarray(array).save(handle, format=fmt))
     return target

@@ -1,5 +1,9 @@
 # @package _global_
-# Stage: ESRGAN pretraining of the SR network (pixel L1, VGG perceptual, vanilla GAN with an RGB discriminator).
+# Stage: ESRGAN-style pretraining of the SR network (pixel L1, VGG perceptual, vanilla GAN with an RGB discriminator).
+# Deviates from ESRGAN (docs/FIDELITY.md): ONE phase from random init with ESRGAN's GAN-phase weights from the first
+# step (ESRGAN: an L1-only PSNR phase first, then the GAN phase from it), non-relativistic BCE (ESRGAN: relativistic
+# average), and ulrzoo's spectral-norm PatchGAN (conf/disc/rgb.yaml; ESRGAN: a VGG-style discriminator with BatchNorm).
+# An L1-only phase: pipeline.weights.l1=1.0 pipeline.weights.percep=0 pipeline.weights.adv=0 (zero drops a term).
 defaults:
   - override /disc: rgb
   - override /afe: vgg
@@ -11,7 +15,7 @@ pipeline:
   seg_from: none
   train: [sr]
   alpha: 0.0
-  weights: {l1: 0.01, percep: 1.0, adv: 0.005}   # ESRGAN's weights
+  weights: {l1: 0.01, percep: 1.0, adv: 0.005}   # ESRGAN's GAN-phase weights, from step 0 here
   max_epochs: ${scale.epochs.sr_pretrain}
   monitor: val/psnr
   key_ignore: [data.depth]   # SR pretraining never sees the depth frame

@@ -1,10 +1,12 @@
-# Every setting of the paper (reference.md section 1).
+# Every setting of the paper (reference.md section 1). Where ulrzoo still departs from the paper or its components
+# at this scale -- one-phase ESRGAN pretraining with ulrzoo's PatchGAN, zero-initialized SAM adapters, the DFormer
+# variant, the SAM head -- see docs/FIDELITY.md.
 name: paper
 allow_random_weights: false   # every pretrained file must be there (python -m ulrzoo.weights scale=paper ...)
 hr: 384
 sr_in: 96           # the authors feed the generator the 16x16 image bicubic-upsampled to 96x96
 batch_size: 16
-epochs: {hr_seg: 100, sr_pretrain: 100, joint: 100}
+epochs: {hr_seg: 100, sr_pretrain: 100, joint: 100}   # sr_pretrain: one phase (ESRGAN runs an L1 phase first)
 limit_train_batches: null
 limit_val_batches: null
 rrdb: {num_block: 23, num_feat: 64, growth: 32}

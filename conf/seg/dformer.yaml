@@ -12,3 +12,11 @@ depth_source: ${ulrzoo_if:${data.depth},depth,rgb}   # rgb (official RGB-only: R
 checkpoint: ${ulrzoo_weight:${scale.dformer.pretrained}}   # DFormer_<Variant>.pth.tar; null key = random by design
 allow_random: ${weights.allow_random}
 drop_path_rate: 0.1
+# eps of the decode head's BatchNorms. Official DFormer: local_configs/{NYUDepthv2,SUNRGBD}/DFormer_*.py set
+# C.bn_eps = 1e-3; models/builder.py EncoderDecoder.init_weights passes it to utils/init_func.py init_weight,
+# which sets m.eps on every norm layer of the decode head (the encoder's BatchNorms keep PyTorch's 1e-5).
+bn_eps: 1.0e-3
+# norm0..norm3 (per-stage LayerNorms the official forward never applies): the current official code no longer
+# creates them (models/encoders/DFormer.py, commented out). false = that structure; checkpoints with the
+# entries still load (checked, then dropped). true = keep them, for an exact key round trip with old checkpoints.
+stage_norms: false

@@ -1,3 +1,6 @@
+# The Lightning Trainer, built by `hydra.utils.instantiate` (ulrzoo.run adds the loggers, callbacks and
+# the run folder).
+_target_: lightning.pytorch.Trainer
 accelerator: cpu
 devices: 1
 precision: 32-true

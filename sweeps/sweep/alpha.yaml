@@ -1,5 +1,6 @@
 # @package _global_
-# The alpha ablation: the weight of the segmentation loss, 0.1 / 0.3 (`ours`) / 0.5 / 0.7.
+# The alpha ablation (the paper's Table 11; report table `table11`): the weight of the segmentation loss,
+# 0.1 / 0.3 (`ours`) / 0.5 / 0.7.
 defaults:
   - /zoo_sweep
   - _self_

@@ -1,5 +1,5 @@
 # @package _global_
-# Not in the paper: the method with each segmentation backbone (DeepLabV3+, DFormer, SAM).
+# Not in the paper: the method with each segmentation backbone (DeepLabV3+, DFormer, SAM); report table `ours`.
 defaults:
   - /zoo_sweep
   - _self_

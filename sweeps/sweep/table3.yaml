@@ -1,5 +1,6 @@
 # @package _global_
-# Table 3: every method x backbone of the paper's main table (21 rows), SUN RGB-D test.
+# Table 3: every method x backbone of the paper's main table (21 rows), SUN RGB-D test; its runs also fill the
+# report's table4 (image and region metrics) and table5 (MPICD), the paper's Tables 4 and 5.
 #   python -m ulrzoo -m +sweep=table3                              (quick scale, CPU)
 #   python -m ulrzoo -m +sweep=table3 scale=paper trainer=gpu      (the paper's setting, one GPU)
 defaults:

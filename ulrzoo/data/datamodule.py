@@ -13,9 +13,10 @@ from typing import Any
 import lightning as L
 import numpy as np
 import torch
-from torch.utils.data import DataLoader, Dataset
+from torch.utils.data import DataLoader, Dataset, DistributedSampler
 
 from ulrzoo.data.degrade import Degradation
+
 
 def make_item(rgb: np.ndarray, label: np.ndarray, name: str, degradation: Degradation,
               depth: torch.Tensor | None = None) -> dict[str, Any]:
@@ -31,6 +32,109 @@ def make_item(rgb: np.ndarray, label: np.ndarray, name: str, degradation: Degrad
         item["depth_hr"] = depth
         item["depth_lr"] = degradation.depth(depth).float()
     return item
+
+
+def _derived_seed(*words: int) -> int:
+    """A 63-bit seed that is a pure function of ``words`` (SeedSequence mixing: (0, 1) and (1, 0) differ)."""
+    return int(np.random.SeedSequence([w % 2**64 for w in words]).generate_state(1, np.uint64)[0] >> 1)
+
+
+class EpochSampler(DistributedSampler):
+    """The training order: a permutation that is a pure function of (seed, epoch), this rank's share of it,
+    optionally starting ``start`` indices in (a resumed epoch skips the batches it already trained on).
+
+    A DistributedSampler subclass so that Lightning under DDP keeps it instead of wrapping it (the wrapper
+    would split an already-skipped stream between ranks). ``len`` is always the full epoch.
+    """
+
+    def __init__(self, dataset: Dataset, seed: int = 0, num_replicas: int = 1, rank: int = 0) -> None:
+        super().__init__(dataset, num_replicas=num_replicas, rank=rank, shuffle=True, seed=seed, drop_last=False)
+        self.start = 0
+        self.epoch_given = False  # set_epoch was called since the last iteration began
+
+    def set_epoch(self, epoch: int) -> None:
+        super().set_epoch(int(epoch))
+        self.epoch_given = True
+
+    def order(self, epoch: int | None = None) -> list[int]:
+        """This rank's indices of ``epoch`` (default: the current one), padded like DistributedSampler."""
+        epoch = self.epoch if epoch is None else int(epoch)
+        perm = np.random.default_rng(_derived_seed(self.seed, epoch)).permutation(len(self.dataset)).tolist()
+        if perm and len(perm) < self.total_size:  # every rank gets num_samples: repeat the head, as torch does
+            perm += (perm * (self.total_size // len(perm) + 1))[: self.total_size - len(perm)]
+        return perm[self.rank:self.total_size:self.num_replicas]
+
+    def __iter__(self):
+        return iter(self.order()[self.start:])
+
+
+class ResumableLoader(DataLoader):
+    """The training DataLoader, stateful in Lightning's sense (``state_dict`` / ``load_state_dict``).
+
+    Lightning 2.x does not fast-forward a plain DataLoader when it resumes mid-epoch: it restarts a fresh
+    iterator and trains on its first batches. This loader records (epoch, batches handed out) and, after
+    ``load_state_dict``, starts that epoch after the batches already trained on, so a resumed run sees the
+    same batches as an uninterrupted one. Lightning calls ``sampler.set_epoch(e)`` before every epoch;
+    outside Lightning, each new pass over the loader moves to the next epoch by itself.
+
+    The real iterator is created at the first ``next``, i.e. after Lightning's ``set_epoch`` (Lightning
+    calls ``iter`` before it when it resumes, which would fix worker prefetch to the wrong epoch). Its own
+    generator, reseeded from (seed, epoch), draws the worker base seed: iterating never consumes the global
+    torch RNG that the training steps (dropout) use.
+    """
+
+    def __init__(self, dataset: Dataset, batch_size: int, seed: int = 0, num_replicas: int = 1, rank: int = 0,
+                 **kwargs: Any) -> None:
+        sampler = EpochSampler(dataset, seed=seed, num_replicas=num_replicas, rank=rank)
+        super().__init__(dataset, batch_size=batch_size, sampler=sampler, drop_last=False,
+                         generator=torch.Generator(), **kwargs)
+        self.seed = int(seed)
+        self._iterated = False
+        self._epoch = 0          # the epoch of the current (or last) pass
+        self._handed_out = 0     # batches of that epoch handed out so far, skipped ones included
+        self._resume: dict | None = None
+
+    def __iter__(self):
+        return self._pass()  # a generator: nothing below runs before the first next()
+
+    def _pass(self):
+        sampler: EpochSampler = self.sampler
+        if self._iterated and not sampler.epoch_given:
+            sampler.set_epoch(sampler.epoch + 1)
+        sampler.epoch_given, self._iterated = False, True
+        skip = 0
+        if self._resume is not None and self._resume["epoch"] == sampler.epoch:
+            skip = self._resume["batches"]
+        self._resume = None
+        sampler.start = skip * self.batch_size
+        self.generator.manual_seed(_derived_seed(self.seed, sampler.epoch, 1))
+        self._epoch, self._handed_out = sampler.epoch, skip
+        for batch in super().__iter__():
+            self._handed_out += 1
+            yield batch
+
+    def state_dict(self) -> dict[str, Any]:
+        """The position: (epoch, batches of it handed out), and the settings the order depends on."""
+        if self._resume is not None:  # loaded, not iterated yet
+            epoch, batches = self._resume["epoch"], self._resume["batches"]
+        elif self._iterated and self._epoch == self.sampler.epoch:
+            epoch, batches = self._epoch, self._handed_out
+        else:  # no pass of the sampler's epoch yet
+            epoch, batches = self.sampler.epoch, 0
+        return {"epoch": epoch, "batches": batches, "seed": self.seed, "batch_size": self.batch_size,
+                "num_samples": len(self.dataset), "num_replicas": self.sampler.num_replicas}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        mine = self.state_dict()
+        changed = {k: (state.get(k), mine[k]) for k in ("seed", "batch_size", "num_samples", "num_replicas")
+                   if state.get(k) != mine[k]}
+        if changed:
+            detail = ", ".join(f"{k} {old} -> {new}" for k, (old, new) in changed.items())
+            raise ValueError(f"ResumableLoader.load_state_dict: the checkpoint's training order was made with other "
+                             f"data settings ({detail}, checkpoint -> this run); resume with the same data and "
+                             "batch settings, or delete checkpoints/last.ckpt to start the training again")
+        self._resume = {"epoch": int(state["epoch"]), "batches": int(state["batches"])}
+        self.sampler.set_epoch(self._resume["epoch"])
 
 
 _STAGE_SPLITS: dict[str | None, tuple[str, ...]] = {
@@ -115,12 +219,17 @@ class ULRDataModule(L.LightningDataModule):
     # --- loaders ----------------------------------------------------------------------
     def _loader(self, name: str, batch_size: int, shuffle: bool) -> DataLoader:
         ds = self._build(name)
-        generator = torch.Generator().manual_seed(self.seed) if shuffle else None
-        return DataLoader(ds, batch_size=batch_size, shuffle=shuffle, drop_last=False, generator=generator,
-                          num_workers=self.num_workers, persistent_workers=self.num_workers > 0,
-                          pin_memory=self.pin_memory)
+        common = dict(num_workers=self.num_workers, persistent_workers=self.num_workers > 0, pin_memory=self.pin_memory)
+        if shuffle:  # the training order: a function of (seed, epoch), resumable mid-epoch
+            trainer = getattr(self, "trainer", None)
+            world, rank = (int(trainer.world_size), int(trainer.global_rank)) if trainer is not None else (1, 0)
+            return ResumableLoader(ds, batch_size=batch_size, seed=self.seed, num_replicas=world, rank=rank, **common)
+        # a generator of its own: an evaluation pass draws its worker seed from it, not from the training RNG
+        return DataLoader(ds, batch_size=batch_size, shuffle=False, drop_last=False,
+                          generator=torch.Generator().manual_seed(self.seed), **common)
 
     def train_dataloader(self) -> DataLoader:
+        """The training loader (a :class:`ResumableLoader`: its order and position come back on resume)."""
         return self._loader("train", self.batch_size, shuffle=True)
 
     def val_dataloader(self) -> DataLoader:

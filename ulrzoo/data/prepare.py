@@ -205,7 +205,8 @@ def prepare(dataset: str, src: str | Path, out: str | Path, size: int = 384, spl
         say("checksumming the source")
         info = {"dataset": dataset, "split": split_info,
                 "source": {"layout": source.layout, "path": str(Path(src).resolve()), "frames": len(source),
-                           "label_space": source.label_space, "label_map": f"ulrzoo.data.labels.LABEL_MAPS[{source.label_space!r}]",
+                           "label_space": source.label_space,
+                           "label_map": f"ulrzoo.data.labels.LABEL_MAPS[{source.label_space!r}]",
                            "checksums": source.checksums()},
                 "crop": "centre crop, offsets floor((H-S)/2), floor((W-S)/2)"}
         with CacheWriter(out, force=force) as writer:

@@ -15,7 +15,7 @@ import torch
 from torch import Tensor, nn
 from torch.utils.flop_counter import FlopCounterMode
 
-__all__ = ["count_parameters", "flops_per_image", "time_inference"]
+__all__ = ["count_parameters", "efficiency", "flops_per_image", "time_inference"]
 
 
 def count_parameters(module: nn.Module) -> dict[str, int]:
@@ -99,3 +99,26 @@ def time_inference(fn: Callable[..., Any], example_input: Tensor | Sequence[Any]
             times.append(time.perf_counter() - start)
     return {"median_s": float(statistics.median(times)), "mean_s": float(statistics.fmean(times)),
             "repeats": int(repeats)}
+
+
+def efficiency(model: nn.Module, x: Tensor, depth: Tensor | None = None,
+               device: str | torch.device = "cpu") -> dict[str, Any]:
+    """What a run and an eval record of a deployable model (``ulrzoo.inference.ULRModel``): inference seconds
+    per image (batch 1, LR -> HR logits, median after warm-up), FLOPs per image, parameters, device.
+
+    ``x``: one input (1, 3, h, w); ``depth``: its depth frame for RGB-D models, else None."""
+    device = torch.device(device)
+    model.eval().to(device)
+    x = x[:1].to(device)
+    depth = None if depth is None else depth[:1].to(device)
+
+    def run(inp):
+        return model(inp, depth)
+
+    deploy = [m for m in (getattr(model, "sr", None), getattr(model, "seg", None)) if m is not None]
+    return {
+        "seconds_per_image": time_inference(run, x, warmup=2, repeats=5, device=device)["median_s"],
+        "flops_per_image": flops_per_image(run, x),
+        "params": {k: sum(count_parameters(m)[k] for m in deploy) for k in ("total", "trainable")},
+        "device": str(device),
+    }

@@ -3,11 +3,14 @@
 Both are computed per image on the labelled (non-void) pixels and then averaged over the images
 that have at least one labelled pixel (an all-void image is skipped, so it cannot turn the mean
 into NaN). States are a float64 sum of per-image values plus an image count, both summed across
-processes, so DDP gives the same mean as a single process.
+processes (torchmetrics' ``MeanMetric``), so DDP gives the same mean as a single process.
 
 - ARI: ``sklearn.metrics.adjusted_rand_score(gt[valid], pred[valid])`` per image, computed here
   from a contingency table (same pair-counting formula and the same "full agreement -> 1.0"
-  special case), without calling sklearn at run time.
+  special case). Hand-written because no run-time library fits: scikit-learn is only a test
+  dependency; torchmetrics' ``AdjustedRandScore`` pools the pixels of all images into one score (not
+  per image), and its functional ``adjusted_rand_score`` overflows at 384x384 (torchmetrics 1.9.0: -0.85
+  where sklearn gives 0.49 on a random 14-class 384x384 pair); products here are python ints.
 - Segmentation covering (Arbelaez et al. 2011, Sec. 3.1):
   ``C(S' -> S) = 1/N * sum_{R in S} |R| * max_{R' in S'} IoU(R, R')`` with S the GT regions,
   S' the predicted regions and N the labelled area. Regions are the connected components of each
@@ -25,7 +28,7 @@ import numpy as np
 import torch
 from skimage.measure import label as connected_components
 from torch import Tensor
-from torchmetrics import Metric
+from torchmetrics.aggregation import MeanMetric
 
 from ulrzoo.metrics.semantic import class_ids
 
@@ -90,31 +93,38 @@ def segmentation_covering(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray, c
     return float((gt_area * best).sum() / area)
 
 
-class MeanOfImageScores(Metric):
-    """Sum of per-image scores and the number of scored images (both DDP-summed); NaN scores are skipped."""
+class MeanOfImageScores(MeanMetric):
+    """Mean of per-image scores on torchmetrics' ``MeanMetric`` (float64 sum and count, DDP-summed).
+
+    NaN scores (images that cannot be scored) are dropped (``nan_strategy="ignore"``).
+    ``compute()`` returns a python float, NaN when no image was scored.
+    """
 
     is_differentiable = False
     higher_is_better = True
     full_state_update = False
 
-    total: Tensor
-    count: Tensor
-
     def __init__(self, ignore_index: int = 255, **kwargs: Any) -> None:
+        kwargs.setdefault("nan_strategy", "ignore")
         super().__init__(**kwargs)
         self.ignore_index = int(ignore_index)
-        self.add_state("total", default=torch.tensor(0.0, dtype=torch.float64), dist_reduce_fx="sum")
-        self.add_state("count", default=torch.tensor(0, dtype=torch.long), dist_reduce_fx="sum")
+        # float64 states (the default dtype would be float32): a sum over thousands of images.
+        self.set_dtype(torch.float64)
+
+    @property
+    def count(self) -> Tensor:
+        """Number of scored images (the MeanMetric weight)."""
+        return self.weight
 
     def _add(self, values) -> None:
-        scored = [v for v in values if not math.isnan(v)]
-        self.total += torch.tensor(float(sum(scored)), dtype=torch.float64, device=self.total.device)
-        self.count += len(scored)
+        scores = torch.tensor([float(v) for v in values], dtype=torch.float64, device=self.device)
+        MeanMetric.update(self, scores)
 
-    def compute(self) -> float:
+    def compute(self) -> float:  # type: ignore[override]
         """Mean over scored images as a python float (NaN when no image was scored)."""
-        n = int(self.count.item())
-        return float(self.total.item() / n) if n > 0 else math.nan
+        if float(self.weight) == 0:
+            return math.nan
+        return float(super().compute())
 
 
 class _PerImageMean(MeanOfImageScores):

@@ -4,7 +4,8 @@ IoU_c = TP / (TP + FP + FN) and Acc_c = TP / (TP + FN) come from a confusion mat
 the whole evaluation set (not per image). A class absent from both GT and prediction has no IoU
 (NaN, skipped by the mean); a class predicted but absent from GT gets IoU 0; Acc skips every class
 absent from GT. This matches torchmetrics' MulticlassJaccardIndex(average="macro") for mIoU, but
-not MulticlassAccuracy(average="macro") on subsets (see reference.md Sec. 4).
+not MulticlassAccuracy(average="macro") for mAcc: that one scores a class predicted but absent from
+the GT as 0 and averages it in (see reference.md Sec. 4), hence the hand-written confusion matrix.
 """
 
 from __future__ import annotations

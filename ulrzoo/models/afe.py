@@ -19,8 +19,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ulrzoo.models.pretrained import load_state_dict_file, resolve_weights_file, warn_once
 from ulrzoo.models.norm import IMAGENET_MEAN, IMAGENET_STD
+from ulrzoo.models.pretrained import load_state_dict_file, resolve_weights_file, warn_once
 
 __all__ = [
     "IMAGENET_MEAN",
@@ -54,7 +54,7 @@ class FeatureExtractor(nn.Module):
             param.requires_grad_(False)
         super().train(False)
 
-    def train(self, mode: bool = True) -> "FeatureExtractor":
+    def train(self, mode: bool = True) -> FeatureExtractor:
         """Ignore ``mode``: a loss network stays in eval mode (fixed BatchNorm statistics, no dropout)."""
         return super().train(False)
 
@@ -141,7 +141,7 @@ class VGGFeatures(FeatureExtractor):
         layer: ``convB_L`` (output before its ReLU, the ESRGAN choice), ``reluB_L`` or ``poolB``.
         weights: local torchvision VGG state dict (e.g. ``vgg19-dcbb9e9d.pth``); only ``features.*``
             keys are used. None: random initialisation on purpose, no warning (a run's missing files are
-            reported once by ``ulrzoo.weights.check_weights``).
+            reported once by ``ulrzoo.config.check_weights``).
         allow_random: when ``weights`` is given but missing, warn once instead of raising.
     """
 
@@ -194,7 +194,8 @@ def tokens_to_nchw(tokens: torch.Tensor, grid: tuple[int, int] | None = None, nu
             raise ValueError(f"{count} spatial tokens do not form a square grid; pass grid=(h, w).")
         grid = (side, side)
     if grid[0] * grid[1] != count:
-        raise ValueError(f"{count} spatial tokens (after {num_prefix_tokens} prefix tokens) do not fill a {grid[0]}x{grid[1]} grid.")
+        raise ValueError(f"{count} spatial tokens (after {num_prefix_tokens} prefix tokens) do not fill a "
+                         f"{grid[0]}x{grid[1]} grid.")
     return spatial.transpose(1, 2).reshape(batch, channels, grid[0], grid[1])
 
 

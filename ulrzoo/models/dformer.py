@@ -19,8 +19,14 @@ Structure (official names in brackets):
   RGB keys/values, upsampled back; all concatenated and projected to RGB (C) and depth (C/2).
 - ConvFFN [mlp, mlp_e2]: LayerNorm, Linear up, 3x3 depthwise positional conv (residual), GELU,
   Linear down. Layer scale 1e-6 [layer_scale_1/2(_e)] and drop path (linearly rising rate).
-- the official code creates channels-first LayerNorms ``norm0..norm3`` that its forward never
-  applies; they are kept (their weights are in the checkpoints) and also not applied here.
+- per-stage output norms ``norm0..norm3``: the first official release created channels-first
+  LayerNorms that its forward never applied (their weights are in checkpoints of that time); the
+  current official code no longer creates them (commented out in ``DFormer.__init__``) and loads
+  checkpoints with ``strict=False``, so their entries are ignored. Here: not created by default
+  (``stage_norms=False``); a state dict that has them still loads strictly (the entries are
+  shape-checked and dropped); ``stage_norms=True`` recreates them (still never applied) for an
+  exact key round trip with old checkpoints. The output is the same either way.
+Drop path and the channels-first LayerNorm are timm's (``timm.layers``); parameter names are kept.
 Only the RGB features go to the decoder.
 """
 from __future__ import annotations
@@ -33,11 +39,12 @@ from pathlib import Path
 
 import torch
 import torch.nn.functional as F
+from timm.layers import DropPath, LayerNorm2d
 from torch import nn
 
 from ulrzoo.models.ham_head import LightHamHead, MLPDecodeHead
-from ulrzoo.models.pretrained import resolve_weights_file
 from ulrzoo.models.norm import IMAGENET_MEAN, IMAGENET_STD
+from ulrzoo.models.pretrained import resolve_weights_file
 
 __all__ = [
     "DFormerSpec",
@@ -78,40 +85,6 @@ DFORMER_VARIANTS: dict[str, DFormerSpec] = {
     "base": DFormerSpec(dims=(64, 128, 256, 512), depths=(3, 3, 12, 2)),
     "large": DFormerSpec(dims=(96, 192, 288, 576), depths=(3, 3, 12, 2)),
 }
-
-
-class ChannelsFirstLayerNorm(nn.Module):
-    """LayerNorm over the channel axis of a (B, C, H, W) map (official ``LayerNorm``, channels_first)."""
-
-    def __init__(self, channels: int, eps: float = 1e-6) -> None:
-        super().__init__()
-        self.weight = nn.Parameter(torch.ones(channels))
-        self.bias = nn.Parameter(torch.zeros(channels))
-        self.eps = eps
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        mean = x.mean(1, keepdim=True)
-        var = (x - mean).pow(2).mean(1, keepdim=True)
-        x = (x - mean) / torch.sqrt(var + self.eps)
-        return self.weight[:, None, None] * x + self.bias[:, None, None]
-
-
-class DropPath(nn.Module):
-    """Stochastic depth per sample (zero a residual branch with probability p, rescale by 1/(1-p))."""
-
-    def __init__(self, drop_prob: float = 0.0) -> None:
-        super().__init__()
-        self.drop_prob = float(drop_prob)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if not self.training or self.drop_prob == 0.0:
-            return x
-        keep = 1.0 - self.drop_prob
-        mask = x.new_empty((x.shape[0],) + (1,) * (x.ndim - 1)).bernoulli_(keep)
-        return x * mask / keep
-
-    def extra_repr(self) -> str:
-        return f"drop_prob={self.drop_prob}"
 
 
 class ConvFFN(nn.Module):
@@ -218,7 +191,8 @@ class DFormerBlock(nn.Module):
             self.layer_scale_2_e = nn.Parameter(init * torch.ones(dim // 2))
         self.attn = GeometryAttention(dim, num_heads, window=window, drop_depth=drop_depth)
         self.mlp = ConvFFN(dim, mlp_ratio)
-        self.dropout_layer = DropPath(drop_path) if drop_path > 0 else nn.Identity()
+        # official: build_dropout(dict(type="DropPath", drop_prob=rate)) for every block, rate 0 included
+        self.dropout_layer = DropPath(drop_path)
         if not drop_depth:
             self.mlp_e2 = ConvFFN(dim // 2, mlp_ratio)
         self.drop_depth = drop_depth
@@ -307,6 +281,10 @@ class DFormerEncoder(nn.Module):
     Args:
         dims, depths, num_heads, mlp_ratios, windows: per-stage settings (see ``DFORMER_VARIANTS``).
         drop_path_rate: stochastic depth rate, rising linearly over all blocks from 0.
+        stage_norms: create the first official release's per-stage LayerNorms ``norm0..norm3``
+            (never applied in the forward, as in the official code). False (default) is the
+            current official structure; state dicts with or without these entries load either
+            way into a False encoder (the entries are shape-checked, then dropped).
     Forward: ``(rgb, depth)`` already normalised, rgb (B, 3, H, W), depth (B, 1 or 3, H, W) or None
     (None: the RGB tensor is used, as in the official code); of a multi-channel depth only
     channel 0 is used (official). Returns the four RGB feature maps at strides 4, 8, 16, 32.
@@ -320,6 +298,7 @@ class DFormerEncoder(nn.Module):
         mlp_ratios: Sequence[int] = (8, 8, 4, 4),
         windows: Sequence[int] = (0, 7, 7, 7),
         drop_path_rate: float = 0.1,
+        stage_norms: bool = False,
     ) -> None:
         super().__init__()
         settings = {"dims": dims, "depths": depths, "num_heads": num_heads, "mlp_ratios": mlp_ratios,
@@ -348,8 +327,28 @@ class DFormerEncoder(nn.Module):
                 ))
                 block_id += 1
             self.stages.append(nn.Sequential(*blocks))
-        for i in range(4):  # created but unused in the official forward; kept for checkpoint keys
-            self.add_module(f"norm{i}", ChannelsFirstLayerNorm(dims[i]))
+        self.stage_norms = bool(stage_norms)
+        if self.stage_norms:  # first official release only: created, never applied in its forward
+            for i in range(4):
+                self.add_module(f"norm{i}", LayerNorm2d(dims[i], eps=1e-6))
+        self.register_load_state_dict_pre_hook(_stage_norms_pre_hook)
+
+    def load_state_dict(self, state_dict: Mapping[str, torch.Tensor], strict: bool = True, assign: bool = False):
+        return _load_with_stage_norm_hint(self, self, "", state_dict, strict, assign)
+
+    def stage_norm_keys(self, prefix: str = "") -> list[str]:
+        """The state-dict keys of ``norm0..norm3`` (whether or not this encoder has them)."""
+        return [f"{prefix}norm{i}.{p}" for i in range(4) for p in ("weight", "bias")]
+
+    def _check_stage_norm_entries(self, state: Mapping[str, torch.Tensor], prefix: str = "") -> list[str]:
+        """Shape problems of the ``norm0..norm3`` entries of ``state`` (each must be (dims[i],))."""
+        problems = []
+        for i, dim in enumerate(self.dims):
+            for p in ("weight", "bias"):
+                key = f"{prefix}norm{i}.{p}"
+                if key in state and tuple(state[key].shape) != (dim,):
+                    problems.append(f"{key}: checkpoint {tuple(state[key].shape)} vs model ({dim},)")
+        return problems
 
     def forward(self, rgb: torch.Tensor, depth: torch.Tensor | None = None) -> list[torch.Tensor]:
         if rgb.ndim != 4 or rgb.shape[1] != 3:
@@ -381,15 +380,21 @@ class DFormerEncoder(nn.Module):
         """
         state = read_dformer_checkpoint(path, allow_pickle=allow_pickle)
         own = self.state_dict()
+        norm_keys = set(self.stage_norm_keys())
+        mismatched = [] if self.stage_norms else self._check_stage_norm_entries(state)
+        if not self.stage_norms:  # unused norm0..3 of older checkpoints: checked above, then dropped
+            state = OrderedDict((k, v) for k, v in state.items() if k not in norm_keys)
         missing = [k for k in own if k not in state]
         unexpected = [k for k in state if k not in own]
-        mismatched = [f"{k}: checkpoint {tuple(state[k].shape)} vs model {tuple(v.shape)}"
-                      for k, v in own.items() if k in state and tuple(state[k].shape) != tuple(v.shape)]
+        mismatched += [f"{k}: checkpoint {tuple(state[k].shape)} vs model {tuple(v.shape)}"
+                       for k, v in own.items() if k in state and tuple(state[k].shape) != tuple(v.shape)]
         if missing or unexpected or mismatched:
             lines = [f"DFormerEncoder: checkpoint '{path}' does not match this encoder (dims {self.dims}, "
                      f"depths {self.depths}); is it the right variant?"]
             if missing:
                 lines.append(f"missing keys ({len(missing)}): {', '.join(missing)}")
+                if norm_keys <= set(missing):
+                    lines.append(_STAGE_NORMS_HINT)
             if unexpected:
                 lines.append(f"unexpected keys ({len(unexpected)}): {', '.join(unexpected)}")
             if mismatched:
@@ -398,8 +403,35 @@ class DFormerEncoder(nn.Module):
         self.load_state_dict(state, strict=True)
 
 
+def _stage_norms_pre_hook(module: DFormerEncoder, state_dict, prefix, local_metadata, strict, missing_keys,
+                          unexpected_keys, error_msgs) -> None:
+    """``load_state_dict`` pre-hook (also when the encoder is nested, e.g. in ``DFormerSeg``): without
+    stage norms, ``norm0..norm3`` entries (never used by any official forward) are shape-checked and
+    dropped, so state dicts with and without them both load strictly."""
+    if module.stage_norms:
+        return  # they are real entries then: a missing one is reported by load_state_dict
+    error_msgs.extend(f"size mismatch for {p}" for p in module._check_stage_norm_entries(state_dict, prefix))
+    for key in module.stage_norm_keys(prefix):
+        state_dict.pop(key, None)
+
+
+_STAGE_NORMS_HINT = ("norm0..norm3 are missing: the state dict comes from the current official code (or "
+                     "ulrzoo's default structure), which has no per-stage norms; build with stage_norms=False")
+
+
+def _load_with_stage_norm_hint(module: nn.Module, encoder: DFormerEncoder, prefix: str, state_dict, strict, assign):
+    """``nn.Module.load_state_dict`` with the fix named when a stage-norm encoder gets no norm0..3."""
+    try:
+        return nn.Module.load_state_dict(module, state_dict, strict=strict, assign=assign)
+    except RuntimeError as error:
+        if encoder.stage_norms and not any(k in state_dict for k in encoder.stage_norm_keys(prefix)):
+            raise RuntimeError(f"{error}\n{_STAGE_NORMS_HINT}") from error
+        raise
+
+
 def build_dformer_encoder(
-    variant: str = "large", depths: Sequence[int] | None = None, drop_path_rate: float = 0.1
+    variant: str = "large", depths: Sequence[int] | None = None, drop_path_rate: float = 0.1,
+    stage_norms: bool = False,
 ) -> DFormerEncoder:
     """Build a DFormer encoder variant ("tiny", "small", "base", "large"); ``depths`` overrides its depths."""
     key = variant.lower()
@@ -408,7 +440,7 @@ def build_dformer_encoder(
     spec = DFORMER_VARIANTS[key]
     return DFormerEncoder(
         dims=spec.dims, depths=tuple(depths) if depths is not None else spec.depths, num_heads=spec.num_heads,
-        mlp_ratios=spec.mlp_ratios, windows=spec.windows, drop_path_rate=drop_path_rate,
+        mlp_ratios=spec.mlp_ratios, windows=spec.windows, drop_path_rate=drop_path_rate, stage_norms=stage_norms,
     )
 
 
@@ -431,6 +463,10 @@ class DFormerSeg(nn.Module):
         allow_random: when ``checkpoint`` is missing, warn once and keep random weights instead of
             raising FileNotFoundError.
         drop_path_rate: encoder stochastic depth (official configs: 0.1; SUN RGB-D Large: 0.2).
+        stage_norms: see ``DFormerEncoder`` (False: the current official structure, no norm0..3).
+        bn_eps: eps of every BatchNorm of the decode head. Official training sets 1e-3 (configs'
+            ``C.bn_eps = 1e-3``, applied by ``EncoderDecoder.init_weights`` -> ``init_weight`` to the
+            decode head's norm layers; the encoder's BatchNorms keep PyTorch's 1e-5).
     """
 
     def __init__(
@@ -443,6 +479,8 @@ class DFormerSeg(nn.Module):
         checkpoint: str | os.PathLike | None = None,
         allow_random: bool = True,
         drop_path_rate: float = 0.1,
+        stage_norms: bool = False,
+        bn_eps: float = 1e-3,
     ) -> None:
         super().__init__()
         if depth_source not in ("rgb", "zeros", "depth"):
@@ -452,12 +490,13 @@ class DFormerSeg(nn.Module):
         self.num_classes = num_classes
         self.variant = variant.lower()
         self.depth_source = depth_source
-        self.backbone = build_dformer_encoder(variant, depths, drop_path_rate)
+        self.backbone = build_dformer_encoder(variant, depths, drop_path_rate, stage_norms=stage_norms)
         dims = self.backbone.dims
         if head == "ham":
-            self.decode_head: nn.Module = LightHamHead(dims[1:], num_classes, channels=512, ham_channels=512)
+            self.decode_head: nn.Module = LightHamHead(dims[1:], num_classes, channels=512, ham_channels=512,
+                                                       bn_eps=bn_eps)
         elif head == "mlp":
-            self.decode_head = MLPDecodeHead(dims, num_classes, embed_dim=512)
+            self.decode_head = MLPDecodeHead(dims, num_classes, embed_dim=512, bn_eps=bn_eps)
         else:
             raise ValueError(f"DFormerSeg: head must be 'ham' or 'mlp', got '{head}'")
         self.head = head
@@ -470,6 +509,9 @@ class DFormerSeg(nn.Module):
         )
         if file is not None:
             self.load_pretrained(file)
+
+    def load_state_dict(self, state_dict: Mapping[str, torch.Tensor], strict: bool = True, assign: bool = False):
+        return _load_with_stage_norm_hint(self, self.backbone, "backbone.", state_dict, strict, assign)
 
     def load_pretrained(self, path: str | os.PathLike, *, allow_pickle: bool = False) -> None:
         """Strictly load an official DFormer encoder checkpoint into ``backbone``."""

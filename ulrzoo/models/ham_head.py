@@ -13,6 +13,12 @@ segmentation checkpoint's ``decode_head.*`` entries load as they are:
 - ``MLPDecodeHead``: per-stage linear projection to ``embed_dim``, upsample to stride 4,
   ``linear_fuse`` (1x1 conv+BN+ReLU), Dropout2d, ``linear_pred``.
 
+BatchNorm eps: every BatchNorm of both heads uses ``bn_eps``, default 1e-3, the official training
+value: the configs set ``C.bn_eps = 1e-3`` (local_configs/*/DFormer_*.py) and
+``EncoderDecoder.init_weights`` (models/builder.py) passes it to ``utils/init_func.init_weight``,
+which sets ``m.eps`` on every norm layer of the decode head (PyTorch's default would be 1e-5).
+The eps is no state-dict entry, so a checkpoint cannot carry it.
+
 Nothing here calls ``.cuda()``: tensors are created on the input's device.
 """
 from __future__ import annotations
@@ -28,15 +34,23 @@ __all__ = ["ConvBNReLU", "NMF2D", "Hamburger", "LightHamHead", "MLPDecodeHead", 
 _EPS = 1e-6  # the official denominator guard of the multiplicative updates
 
 
+def _check_eps(bn_eps: float, owner: str) -> float:
+    if isinstance(bn_eps, bool) or not isinstance(bn_eps, (int, float)) or not bn_eps > 0:
+        raise ValueError(f"{owner}: bn_eps must be a positive number (official DFormer: 1e-3), got {bn_eps!r}")
+    return float(bn_eps)
+
+
 class ConvBNReLU(nn.Module):
     """1x1 convolution, optional BatchNorm, optional ReLU, named like mmcv's ``ConvModule``
     (``conv``, ``bn``) so official keys match. The conv has a bias only when there is no norm
     (mmcv's ``bias='auto'``)."""
 
-    def __init__(self, in_channels: int, out_channels: int, *, norm: bool = True, act: bool = True) -> None:
+    def __init__(
+        self, in_channels: int, out_channels: int, *, norm: bool = True, act: bool = True, bn_eps: float = 1e-3
+    ) -> None:
         super().__init__()
         self.conv = nn.Conv2d(in_channels, out_channels, kernel_size=1, bias=not norm)
-        self.bn = nn.BatchNorm2d(out_channels) if norm else None
+        self.bn = nn.BatchNorm2d(out_channels, eps=_check_eps(bn_eps, "ConvBNReLU")) if norm else None
         self.act = nn.ReLU(inplace=True) if act else None
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -137,11 +151,11 @@ class NMF2D(nn.Module):
 class Hamburger(nn.Module):
     """``ham_in`` (1x1 conv, bias) -> ReLU -> NMF -> ``ham_out`` (1x1 conv + BN) -> ReLU(x + .)."""
 
-    def __init__(self, ham_channels: int = 512, **nmf_kwargs) -> None:
+    def __init__(self, ham_channels: int = 512, bn_eps: float = 1e-3, **nmf_kwargs) -> None:
         super().__init__()
         self.ham_in = ConvBNReLU(ham_channels, ham_channels, norm=False, act=False)
         self.ham = NMF2D(**nmf_kwargs)
-        self.ham_out = ConvBNReLU(ham_channels, ham_channels, norm=True, act=False)
+        self.ham_out = ConvBNReLU(ham_channels, ham_channels, norm=True, act=False, bn_eps=bn_eps)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         enjoy = F.relu(self.ham_in(x))
@@ -171,6 +185,7 @@ class LightHamHead(nn.Module):
         ham_channels: channels inside the Hamburger (official 512).
         in_index: which encoder features to use (official 1, 2, 3 -> strides 8, 16, 32).
         dropout_ratio: Dropout2d before ``conv_seg`` (official 0.1).
+        bn_eps: eps of its three BatchNorms (official training: 1e-3, see the module docstring).
         nmf_kwargs: passed to ``NMF2D`` (rank, train_steps, eval_steps, ...).
     Returns logits at the resolution of the first selected feature (stride 8).
     """
@@ -183,6 +198,7 @@ class LightHamHead(nn.Module):
         ham_channels: int = 512,
         in_index: Sequence[int] = (1, 2, 3),
         dropout_ratio: float = 0.1,
+        bn_eps: float = 1e-3,
         **nmf_kwargs,
     ) -> None:
         super().__init__()
@@ -192,9 +208,10 @@ class LightHamHead(nn.Module):
             raise ValueError(f"LightHamHead: num_classes must be >= 1, got {num_classes}")
         self.in_channels = list(in_channels)
         self.in_index = list(in_index)
-        self.squeeze = ConvBNReLU(sum(in_channels), ham_channels)
-        self.hamburger = Hamburger(ham_channels, **nmf_kwargs)
-        self.align = ConvBNReLU(ham_channels, channels)
+        bn_eps = _check_eps(bn_eps, "LightHamHead")
+        self.squeeze = ConvBNReLU(sum(in_channels), ham_channels, bn_eps=bn_eps)
+        self.hamburger = Hamburger(ham_channels, bn_eps=bn_eps, **nmf_kwargs)
+        self.align = ConvBNReLU(ham_channels, channels, bn_eps=bn_eps)
         self.dropout = nn.Dropout2d(dropout_ratio) if dropout_ratio > 0 else None
         self.conv_seg = nn.Conv2d(channels, num_classes, kernel_size=1)
         self._init_weights()
@@ -232,11 +249,13 @@ class _LinearEmbed(nn.Module):
 class MLPDecodeHead(nn.Module):
     """The official DFormer ``MLPDecoder`` (SegFormer-style all-MLP head) on all four stages.
 
-    Returns logits at stride 4 (the first feature's resolution).
+    Returns logits at stride 4 (the first feature's resolution). ``bn_eps``: eps of ``linear_fuse``'s
+    BatchNorm (official training: 1e-3, see the module docstring).
     """
 
     def __init__(
-        self, in_channels: Sequence[int], num_classes: int, embed_dim: int = 512, dropout_ratio: float = 0.1
+        self, in_channels: Sequence[int], num_classes: int, embed_dim: int = 512, dropout_ratio: float = 0.1,
+        bn_eps: float = 1e-3,
     ) -> None:
         super().__init__()
         if len(in_channels) != 4:
@@ -247,7 +266,8 @@ class MLPDecodeHead(nn.Module):
         self.linear_c2 = _LinearEmbed(in_channels[1], embed_dim)
         self.linear_c1 = _LinearEmbed(in_channels[0], embed_dim)
         self.linear_fuse = nn.Sequential(
-            nn.Conv2d(4 * embed_dim, embed_dim, kernel_size=1), nn.BatchNorm2d(embed_dim), nn.ReLU(inplace=True)
+            nn.Conv2d(4 * embed_dim, embed_dim, kernel_size=1),
+            nn.BatchNorm2d(embed_dim, eps=_check_eps(bn_eps, "MLPDecodeHead")), nn.ReLU(inplace=True),
         )
         self.dropout = nn.Dropout2d(dropout_ratio) if dropout_ratio > 0 else None
         self.linear_pred = nn.Conv2d(embed_dim, num_classes, kernel_size=1)

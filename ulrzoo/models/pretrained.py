@@ -9,41 +9,13 @@ the caller keep its random weights.
 from __future__ import annotations
 
 import os
-import warnings
 from pathlib import Path
-from typing import Hashable, Iterable
 
 import torch
 
+from ulrzoo.errors import reset_warn_once, unseen_keys, warn_once  # noqa: F401  (re-exported)
+
 __all__ = ["warn_once", "unseen_keys", "resolve_weights_file", "load_state_dict_file", "reset_warn_once"]
-
-# Keys of warnings already issued in this process (warn-once registry).
-_WARNED: set[Hashable] = set()
-
-
-def warn_once(key: Hashable, message: str, category: type[Warning] = UserWarning) -> bool:
-    """Issue ``message`` as a warning the first time ``key`` is seen in this process.
-
-    Returns True when the warning was issued, False when it had been issued before.
-    """
-    if key in _WARNED:
-        return False
-    _WARNED.add(key)
-    warnings.warn(message, category, stacklevel=3)
-    return True
-
-
-def unseen_keys(keys: Iterable[Hashable]) -> list[Hashable]:
-    """Mark ``keys`` as warned about and return those not seen before (for one warning listing many files)."""
-    fresh = [key for key in dict.fromkeys(keys) if key not in _WARNED]
-    _WARNED.update(fresh)
-    return fresh
-
-
-def reset_warn_once() -> None:
-    """Forget every warn-once key (for tests)."""
-    _WARNED.clear()
-
 
 def resolve_weights_file(
     path: str | os.PathLike | None,

@@ -1,11 +1,15 @@
-"""`python -m ulrzoo.report DIR... [--out DIR] [--zoo-readme PATH|none]`: tables, figures, an index, the zoo README.
+"""`python -m ulrzoo.report DIR... [--out DIR] [--zoo-readme PATH]`: tables, figures, an index, the zoo README.
 
 Writes under --out (default reports/latest):
-  tables/<name>.md|.csv|.tex   for table3 table5 table6 alpha zeroshot resolution ours other
-  figures/<name>.png|.pdf      qualitative alpha resolution privacy (a figure without inputs is skipped)
+  tables/<name>.md|.csv|.tex   named by the paper's table numbers: table3 (mIoU/mAcc/time), table4 (image and
+                               region metrics), table5 (MPICD), table6 (zero-shot), table8 (privacy vs input
+                               resolution), table11 (alpha ablation); then ours (other backbones) and other
+  figures/<name>.png|.pdf      qualitative (Table 4's methods), alpha (Table 11), resolution and privacy (Table 8);
+                               a figure without inputs is skipped
   report.md                    an index linking every file, then every table in markdown
-and regenerates the zoo README (default: baselines/README.md beside the zoo file). Prints each path written;
-skipped figures, unfinished folders and left-out runs go to stderr.
+and, only with --zoo-readme PATH, the zoo README at PATH (the committed one: --zoo-readme baselines/README.md).
+Prints each path written; skipped figures, unfinished folders and left-out runs go to stderr. Folders holding
+no finished run (no results.json below them) are an error (exit status 2): nothing is written.
 """
 
 from __future__ import annotations
@@ -19,10 +23,10 @@ from pathlib import Path
 from ulrzoo.io import atomic_write_text
 from ulrzoo.report.collect import Collection, ReportInputError, collect
 from ulrzoo.report.figures import FigureOutcome, make_figures
-from ulrzoo.report.readme import default_readme_path, zoo_readme
-from ulrzoo.report.tables import Table, build_tables
+from ulrzoo.report.readme import zoo_readme
+from ulrzoo.report.tables import SPECS, Table, build_tables
 from ulrzoo.report.writers import to_csv, to_latex, to_markdown
-from ulrzoo.zoo.registry import ZooError, load_zoo, paper_references
+from ulrzoo.zoo.registry import OLD_TABLE_KEYS, ZooError, load_zoo, paper_references
 
 WRITERS = {"md": to_markdown, "csv": to_csv, "tex": to_latex}
 
@@ -31,8 +35,8 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="python -m ulrzoo.report", description=__doc__.split("\n")[0])
     parser.add_argument("dirs", nargs="+", metavar="DIR", help="run, sweep or eval folders (walked for results.json)")
     parser.add_argument("--out", default="reports/latest", help="output folder (default: reports/latest)")
-    parser.add_argument("--zoo-readme", default=None,
-                        help="zoo README to regenerate (default: baselines/README.md); 'none' to skip")
+    parser.add_argument("--zoo-readme", default=None, metavar="PATH",
+                        help="also write the zoo README here (e.g. baselines/README.md); default: none is written")
     return parser.parse_args(argv)
 
 
@@ -40,9 +44,22 @@ def _links(paths: list[Path], base: Path) -> str:
     return " · ".join(f"[{p.suffix[1:]}]({os.path.relpath(p, base)})" for p in paths)
 
 
-def skipped_lines(found: Collection, figures: list[FigureOutcome]) -> list[str]:
-    """What did not make it into the report, one line each."""
+def stale_tables(out: Path) -> str | None:
+    """A line on table files of the old names (zeroshot, resolution, alpha) that an older report left in `out`."""
+    old = {o: n for o, n in OLD_TABLE_KEYS.items() if o not in SPECS}
+    stale = sorted(p.name for o in old for p in (out / "tables").glob(f"{o}.*"))
+    if not stale:
+        return None
+    return (f"{out / 'tables'}: {', '.join(stale)} are from an older report (now "
+            + ", ".join(f"{o} is {n}" for o, n in old.items()) + "); this report did not write them: delete them")
+
+
+def skipped_lines(found: Collection, figures: list[FigureOutcome], out: Path | None = None) -> list[str]:
+    """What did not make it into the report, one line each (with `out`: old-named table files left there)."""
     lines = [f.message for f in figures if not f.paths]
+    stale = stale_tables(out) if out is not None else None
+    if stale:
+        lines.append(stale)
     if found.unfinished:
         shown = ", ".join(map(str, found.unfinished[:5])) + (" ..." if len(found.unfinished) > 5 else "")
         lines.append(f"skipped {len(found.unfinished)} folder(s) without results.json (unfinished or not runs): {shown}")
@@ -69,12 +86,27 @@ def index_text(command: str, found: Collection, tables: list[tuple[Table, list[P
     return "\n".join(lines) + "\n"
 
 
+def no_runs_message(dirs: list[str], found: Collection) -> str:
+    """Why a report with no finished run is refused: the folders searched and what was in them."""
+    lines = [(f"no run to report under {', '.join(map(str, dirs))}: searched every folder below them for "
+              "results.json (a run or eval writes it last; stage results are left out); nothing was written.")]
+    lines += [f"  {line}" for line in skipped_lines(found, [])]
+    lines.append("  Give the run, sweep or eval folders, e.g. outputs/sweeps/table3 outputs/eval; a run still "
+                 "training has no results.json yet.")
+    return "\n".join(lines)
+
+
 def write_report(argv: list[str]) -> list[Path]:
-    """Build and write everything; returns the paths written (and prints them)."""
+    """Build and write everything; returns the paths written (and prints them).
+
+    Raises ReportInputError, before writing anything, when the folders hold no finished run.
+    """
     args = parse_args(argv)
     out = Path(args.out)
     zoo = load_zoo()
     found = collect(args.dirs, zoo)
+    if not found.records:  # an empty or mistyped folder must not produce an all-dash report
+        raise ReportInputError(no_runs_message(args.dirs, found))
     written: list[Path] = []
     tables = []
     for table in build_tables(found.records, zoo, paper_references()):
@@ -85,11 +117,12 @@ def write_report(argv: list[str]) -> list[Path]:
     written += [p for f in figures for p in f.paths]
     command = "python -m ulrzoo.report " + shlex.join(argv)
     readme = None
-    if args.zoo_readme is None or args.zoo_readme.lower() != "none":
-        readme = Path(args.zoo_readme) if args.zoo_readme else default_readme_path()
+    # Only on request: a default path would rewrite the committed zoo README from whatever folders were given.
+    if args.zoo_readme is not None and args.zoo_readme.lower() != "none":  # 'none': the old spelling of "don't"
+        readme = Path(args.zoo_readme)
         written.append(atomic_write_text(readme, zoo_readme(found.records, zoo, command, str(out))))
     written.append(atomic_write_text(out / "report.md", index_text(command, found, tables, figures, out, readme)))
-    for line in skipped_lines(found, figures):
+    for line in skipped_lines(found, figures, out):
         print(line, file=sys.stderr)
     for path in written:
         print(path)

@@ -39,7 +39,7 @@ class Stat:
     n: int
 
     @classmethod
-    def of(cls, values: list[float]) -> "Stat | None":
+    def of(cls, values: list[float]) -> Stat | None:
         values = [float(v) for v in values if v is not None and math.isfinite(float(v))]
         if not values:
             return None

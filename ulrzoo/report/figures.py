@@ -1,5 +1,5 @@
-"""The report's figures, each as PNG and PDF: qualitative grid, mIoU vs alpha, mIoU/mAcc vs input resolution,
-and the privacy-segmentation trade-off with its Pareto front.
+"""The report's figures, each as PNG and PDF: qualitative grid (Table 4's methods), mIoU vs alpha (Table 11),
+mIoU/mAcc vs input resolution and the privacy-segmentation trade-off with its Pareto front (both Table 8).
 
 Drawn off-screen (matplotlib's Agg canvas, no pyplot state) and written atomically. A figure whose
 inputs are absent is skipped with a line saying why, so a partial sweep still gets a report.
@@ -83,11 +83,11 @@ def _hwc(chw: np.ndarray) -> np.ndarray:
 def qualitative_figure(records: list[Record], stem: Path, max_rows: int = 4, max_methods: int = 6) -> FigureOutcome:
     """Rows = test images common to the methods; columns: LR input, SR and prediction per method, GT.
 
-    Methods: the paper's qualitative set first (Table 5's best of each family), then the other runs in order.
+    Methods: the paper's qualitative set first (Table 4's best of each family), then the other runs in order.
     """
     chosen: list[tuple[Record, dict]] = []
     skipped = []
-    featured = sorted(records, key=lambda r: r.entry is None or "table5" not in r.entry.tables)  # stable
+    featured = sorted(records, key=lambda r: r.entry is None or "table4" not in r.entry.tables)  # stable
     for record in featured:
         if record.kind != "run" or len(chosen) >= max_methods:
             continue
@@ -155,12 +155,13 @@ def _paper_points(table: str, entries: list[ZooEntry], x_key: str, y_key: str, x
 
 
 def alpha_figure(records: list[Record], zoo: dict[str, ZooEntry], stem: Path) -> FigureOutcome:
-    """mIoU against alpha: the paper's curve, and ours (mean ± std over seeds) where alpha runs exist."""
-    entries = entries_in("alpha", zoo)
-    paper = _paper_points("alpha", entries, "alpha", "mIoU")
+    """mIoU against alpha (the paper's Table 11): the paper's curve, and ours (mean ± std over seeds) where alpha
+    runs exist."""
+    entries = entries_in("table11", zoo)
+    paper = _paper_points("table11", entries, "alpha", "mIoU")
     ours = _ours_points(records, entries, "alpha", "mIoU")
     if not paper and not ours:
-        return FigureOutcome("alpha", [], "mIoU vs alpha skipped: no alpha entries in the zoo and no runs")
+        return FigureOutcome("alpha", [], "mIoU vs alpha (Table 11) skipped: no table11 entries in the zoo and no runs")
     fig = Figure(figsize=(4.5, 3.2))
     ax = fig.subplots()
     if paper:
@@ -170,22 +171,23 @@ def alpha_figure(records: list[Record], zoo: dict[str, ZooEntry], stem: Path) ->
                     color="C0", capsize=3, label="ulrzoo")
     ax.set_xlabel("alpha (CE weight)")
     ax.set_ylabel("mIoU")
-    ax.set_title("mIoU vs alpha" + ("" if ours else " (no ulrzoo alpha runs yet)"), fontsize=9)
+    ax.set_title("mIoU vs alpha (paper Table 11)" + ("" if ours else " (no ulrzoo alpha runs yet)"), fontsize=9)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     return FigureOutcome("alpha", save_figure(fig, stem),
-                         f"mIoU vs alpha: {len(paper)} paper points, {len(ours)} of ours")
+                         f"mIoU vs alpha (Table 11): {len(paper)} paper points, {len(ours)} of ours")
 
 
 def resolution_figure(records: list[Record], zoo: dict[str, ZooEntry], stem: Path) -> FigureOutcome:
-    """mIoU and mAcc against the input side (HR input drawn at its own side), the paper's and ours."""
-    entries = entries_in("resolution", zoo)
+    """mIoU and mAcc against the input side (the paper's Table 8; HR input drawn at its own side), the paper's and
+    ours."""
+    entries = entries_in("table8", zoo)
     fig = Figure(figsize=(7.5, 3.2))
     axes = fig.subplots(1, 2)
     counts = []
     for ax, metric in zip(axes, ("mIoU", "mAcc")):
-        paper = _paper_points("resolution", [e for e in entries if e.pipeline != "hr_seg"], "lr", metric)
-        paper_hr = _paper_points("resolution", [e for e in entries if e.pipeline == "hr_seg"], "lr", metric, PAPER_HR)
+        paper = _paper_points("table8", [e for e in entries if e.pipeline != "hr_seg"], "lr", metric)
+        paper_hr = _paper_points("table8", [e for e in entries if e.pipeline == "hr_seg"], "lr", metric, PAPER_HR)
         ours = _ours_points(records, entries, "lr", metric)
         counts.append(len(paper) + len(paper_hr) + len(ours))
         if paper:
@@ -201,12 +203,13 @@ def resolution_figure(records: list[Record], zoo: dict[str, ZooEntry], stem: Pat
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     if not any(counts):
-        return FigureOutcome("resolution", [], "mIoU/mAcc vs resolution skipped: no resolution entries or runs")
+        return FigureOutcome("resolution", [], "mIoU/mAcc vs resolution (Table 8) skipped: no table8 entries or runs")
     n_ours = len(_ours_points(records, entries, "lr", "mIoU"))
-    fig.suptitle("Segmentation vs input resolution" + ("" if n_ours else " (no ulrzoo resolution runs yet)"),
-                 fontsize=9)
+    fig.suptitle("Segmentation vs input resolution (paper Table 8)"
+                 + ("" if n_ours else " (no ulrzoo resolution runs yet)"), fontsize=9)
     fig.tight_layout()
-    return FigureOutcome("resolution", save_figure(fig, stem), f"mIoU/mAcc vs resolution: {n_ours} points of ours")
+    return FigureOutcome("resolution", save_figure(fig, stem),
+                         f"mIoU/mAcc vs resolution (Table 8): {n_ours} points of ours")
 
 
 def pareto_front(points: list[tuple[float, float]]) -> list[int]:
@@ -220,15 +223,16 @@ def pareto_front(points: list[tuple[float, float]]) -> list[int]:
 
 
 def privacy_figure(records: list[Record], zoo: dict[str, ZooEntry], stem: Path) -> FigureOutcome:
-    """x = P-non (share of frames whose content cannot be read), y = mIoU; the paper's points, ours, Pareto front."""
-    paper = _paper_points("resolution", entries_in("resolution", zoo), "P_non", "mIoU")
+    """x = P-non (share of frames whose content cannot be read), y = mIoU; the paper's points (Table 8), ours,
+    Pareto front."""
+    paper = _paper_points("table8", entries_in("table8", zoo), "P_non", "mIoU")
     ours = []
     for record in records:
         p, y = record.stat("P_non"), record.stat("mIoU")
         if p is not None and y is not None:
             ours.append((p.mean, y.mean, record.label))
     if not paper and not ours:
-        return FigureOutcome("privacy", [], "privacy trade-off skipped: no P-non values (paper or ours)")
+        return FigureOutcome("privacy", [], "privacy trade-off (Table 8) skipped: no P-non values (paper or ours)")
     fig = Figure(figsize=(4.8, 3.6))
     ax = fig.subplots()
     points = [(p[0], p[1]) for p in paper + ours]
@@ -244,10 +248,12 @@ def privacy_figure(records: list[Record], zoo: dict[str, ZooEntry], stem: Path) 
     ax.set_ylabel("mIoU")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="lower left")
-    message = f"privacy trade-off: {len(paper)} paper points, {len(ours)} of ours"
+    message = f"privacy trade-off (Table 8): {len(paper)} paper points, {len(ours)} of ours"
     if not ours:
-        ax.set_title(NO_PRIVACY, fontsize=8, color="C3")
+        ax.set_title(f"Privacy vs segmentation (paper Table 8)\n{NO_PRIVACY}", fontsize=8, color="C3")
         message += f"; {NO_PRIVACY}"
+    else:
+        ax.set_title("Privacy vs segmentation (paper Table 8)", fontsize=9)
     return FigureOutcome("privacy", save_figure(fig, stem), message)
 
 

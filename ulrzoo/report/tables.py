@@ -9,7 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from ulrzoo.report.collect import Record, Stat
+from ulrzoo.report.collect import Record, ReportInputError, Stat
+from ulrzoo.zoo import registry
 from ulrzoo.zoo.registry import ZooEntry, entries_in
 
 
@@ -86,19 +87,21 @@ class TableSpec:
     paper_setting: str = "SUN RGB-D test split (667 images) at paper scale."
 
 
-SPECS = {
+SPECS = {  # keyed by the paper's table numbers (shared reference.md section 0), in the paper's order
     "table3": TableSpec("table3", "Table 3: mIoU, mAcc and inference time", ("mIoU", "mAcc", "seconds_per_image"),
                         paper_setting="SUN RGB-D test split; seconds per image on an RTX 4060 laptop GPU."),
-    "table5": TableSpec("table5", "Table 5: image and region metrics of the best of each family",
+    "table4": TableSpec("table4", "Table 4: image and region metrics of the best of each family",
                         ("psnr", "ssim", "lpips", "fid", "ARI", "covering", "BF", "mIoU", "mAcc")),
-    "table6": TableSpec("table6", "Table 6: MPICD of the SR outputs", ("MPICD",),
+    "table5": TableSpec("table5", "Table 5: MPICD of the SR outputs", ("MPICD",),
                         paper_setting="SUN RGB-D test split, RGB in [0,1]."),
-    "alpha": TableSpec("alpha", "Alpha ablation: mIoU and mAcc vs the CE weight alpha", ("alpha", "mIoU", "mAcc")),
-    "zeroshot": TableSpec("zeroshot", "Zero-shot evaluation", ("mIoU", "mAcc"), kind="eval",
-                          paper_setting="a real-world set of 90 images with NYU-style labels."),
-    "resolution": TableSpec("resolution", "Input resolution: segmentation vs privacy", ("lr", "mIoU", "mAcc", "P_non"),
-                            paper_setting="zero-shot on its privacy set (readability-aware prompt); "
-                                          "ours: each run's own test split."),
+    "table6": TableSpec("table6", "Table 6: zero-shot evaluation", ("mIoU", "mAcc"), kind="eval",
+                        paper_setting="a real-world set of 90 images with NYU-style labels."),
+    "table8": TableSpec("table8", "Table 8: privacy-segmentation trade-off across input resolutions",
+                        ("lr", "mIoU", "mAcc", "P_non"),
+                        paper_setting="zero-shot on its privacy set (readability-aware prompt); "
+                                      "ours: each run's own test split."),
+    "table11": TableSpec("table11", "Table 11: alpha ablation, mIoU and mAcc vs the CE weight alpha",
+                         ("alpha", "mIoU", "mAcc")),
     "ours": TableSpec("ours", "Beyond the paper: the method with other backbones", ("mIoU", "mAcc", "seconds_per_image"),
                       paper_setting="the paper has no numbers for these rows."),
     "other": TableSpec("other", "Other runs (not in the zoo)", ("mIoU", "mAcc", "seconds_per_image"),
@@ -143,7 +146,7 @@ def _row(spec: TableSpec, entry: ZooEntry | None, record: Record | None, suffix:
     if record is not None and suffix:
         label += f" [{record.scale}/{record.data}]"
     paper = dict(entry.paper.get(spec.name if spec.name in entry.tables else "", {})) if entry else {}
-    if entry is not None and spec.name == "resolution" and "lr" not in paper and entry.pipeline == "hr_seg":
+    if entry is not None and spec.name == "table8" and "lr" not in paper and entry.pipeline == "hr_seg":
         paper["lr"] = PAPER_HR  # HR input: the paper gives its resolution in the label (PP-SAM-384)
     return Row(label=label, entry=entry.name if entry else None, cells=_cells(spec, record, paper),
                data=record.data if record else None, scale=record.scale if record else None,
@@ -189,7 +192,7 @@ def build_table(spec: TableSpec, records: list[Record], zoo: dict[str, ZooEntry]
     for label, paper in ((references or {}).get(spec.name) or {}).items():
         rows.append(Row(label=label, entry=None, cells=_cells(spec, None, paper)))
     notes = _notes(spec, used)
-    if spec.name == "table6" and (references or {}).get("table6"):
+    if spec.name == "table5" and (references or {}).get("table5"):
         notes.append("Reference rows (GT RGB) are the paper's MPICD of the ground-truth images; ours is not computed.")
     caption = (f"{spec.title}. Our runs: {_describe(used)}. Paper: {spec.paper_setting}"
                f"{_comparability(used, spec)}")
@@ -197,6 +200,39 @@ def build_table(spec: TableSpec, records: list[Record], zoo: dict[str, ZooEntry]
                  caption=caption, notes=notes)
 
 
+def check_paper_numbers(zoo: dict[str, ZooEntry], references: dict | None = None) -> None:
+    """Every paper number of the zoo file lies under a table that reports that metric, else ReportInputError.
+
+    Before the keys followed the paper's numbering, `table5` and `table6` held what table4 and table5 hold
+    now; such a zoo file passes the registry's name check, and this refuses it instead of showing Table 4's
+    numbers as MPICD. The message names each entry, its metrics and the table they belong under.
+    """
+    problems = []
+
+    def check(owner: str, table: str, numbers: dict) -> None:
+        spec = SPECS.get(table)
+        extra = sorted(set(numbers) - set(spec.metrics)) if spec else sorted(numbers)
+        if not extra:
+            return
+        fits = [n for n, s in SPECS.items() if n not in ("ours", "other") and set(numbers) <= set(s.metrics)]
+        where = f"it belongs under {fits[0]}" if fits else f"tables are {', '.join(n for n in SPECS if n != 'other')}"
+        has = f"{spec.title.split(':')[0]} reports {', '.join(spec.metrics)}" if spec else f"{table!r} is no table"
+        problems.append(f"{owner}: paper numbers {', '.join(extra)} under {table} ({has}; {where})")
+
+    for entry in zoo.values():
+        for table, numbers in entry.paper.items():
+            check(f"entry {entry.name!r}", table, numbers)
+    for table, rows in (references or {}).items():
+        for label, numbers in (rows or {}).items():
+            check(f"references {table} {label!r}", table, numbers or {})
+    if problems:
+        shown = "; ".join(problems[:3]) + (f"; ... ({len(problems)} in all)" if len(problems) > 3 else "")
+        renames = ", ".join(f"{old} is now {new}" for old, new in registry.OLD_TABLE_KEYS.items())
+        raise ReportInputError(f"zoo file {registry.ZOO_FILE}: {shown}. Table keys follow the paper's numbering "
+                               f"(old keys: {renames}); rename the keys in the zoo file.")
+
+
 def build_tables(records: list[Record], zoo: dict[str, ZooEntry], references: dict | None = None) -> list[Table]:
-    """Every table of the report, in TABLE_ORDER."""
+    """Every table of the report, in TABLE_ORDER (after checking the zoo's paper numbers fit their tables)."""
+    check_paper_numbers(zoo, references)
     return [build_table(SPECS[name], records, zoo, references) for name in TABLE_ORDER]

@@ -10,7 +10,7 @@ import argparse
 import shlex
 import subprocess
 import sys
-from typing import Sequence
+from collections.abc import Sequence
 
 from ulrzoo.sweeper import entry_overrides
 from ulrzoo.zoo.registry import TABLES, ZooEntry, ZooError, entries_in, get_entry, load_zoo

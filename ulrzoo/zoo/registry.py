@@ -11,18 +11,22 @@ from __future__ import annotations
 import difflib
 import os
 from dataclasses import dataclass, field
-from functools import lru_cache
 from pathlib import Path
 
 import yaml
 
-from ulrzoo.config import CONF_DIR, PIPELINES, STAGES, choices
+from ulrzoo.compose import CONF_DIR, choices
+from ulrzoo.identity import in_identity, override_key
+from ulrzoo.plan import PIPELINES, STAGES
 
 ZOO_FILE = Path(os.environ.get("ULRZOO_ZOO", CONF_DIR.parent / "baselines" / "zoo.yaml"))
-TABLES = ("table3", "table5", "table6", "alpha", "zeroshot", "resolution", "ours")
-# Keys that never change what a run trains, besides the run-folder exclusions of conf/config.yaml.
-_EXTRA_NON_IDENTITY = ("zoo", "data.num_workers", "data.eval_batch_size", "checkpoint.every_n_train_steps",
-                       "grid_rows", "hydra.launcher", "hydra/launcher", "sweep", "+sweep")
+# The paper's table numbers (shared reference.md section 0): 3 main, 4 image/region metrics, 5 MPICD,
+# 6 zero-shot, 8 privacy/resolution trade-off, 11 alpha ablation; `ours`: entries the paper does not have.
+TABLES = ("table3", "table4", "table5", "table6", "table8", "table11", "ours")
+# The keys before they followed the paper's numbering -> the same table's key now (named in error messages).
+OLD_TABLE_KEYS = {"table5": "table4", "table6": "table5", "zeroshot": "table6", "resolution": "table8",
+                  "alpha": "table11"}
+_OLD_KEYS_HINT = "old keys: " + ", ".join(f"{old} is now {new}" for old, new in OLD_TABLE_KEYS.items())
 
 
 class ZooError(ValueError):
@@ -64,26 +68,9 @@ def _value(overrides, key: str) -> str:
     raise ZooError(f"overrides {list(overrides)} do not set {key}")
 
 
-@lru_cache(maxsize=1)
-def non_identity_keys() -> frozenset[str]:
-    """Override keys that do not change the trained model: conf/config.yaml's run-folder exclusions and a few more."""
-    config = yaml.safe_load((CONF_DIR / "config.yaml").read_text())
-    excluded = config["hydra"]["job"]["config"]["override_dirname"]["exclude_keys"]
-    keys = {k.lstrip("+") for k in excluded} - {"pipeline", "seg"}  # pipeline and seg ARE the identity
-    return frozenset(keys | {k.lstrip("+") for k in _EXTRA_NON_IDENTITY})
-
-
 def run_identity(overrides) -> frozenset[str]:
-    """The overrides that define what a run trains, normalized (no leading '+', non-identity keys dropped)."""
-    out = set()
-    skip = non_identity_keys()
-    for item in overrides:
-        key, sep, value = str(item).partition("=")
-        key = key.lstrip("+~")
-        if not sep or key in skip or any(key.startswith(p + ".") for p in skip) or key.startswith("hydra"):
-            continue
-        out.add(f"{key}={value}")
-    return frozenset(out)
+    """The overrides that define what a run trains, normalized (no leading '+'; ``ulrzoo.identity`` says which)."""
+    return frozenset(f"{override_key(o)}={str(o).split('=', 1)[1]}" for o in map(str, overrides) if in_identity(o))
 
 
 def _entry(raw: dict, where: str) -> ZooEntry:
@@ -94,7 +81,8 @@ def _entry(raw: dict, where: str) -> ZooEntry:
     bad_tables = set(tables) - set(TABLES) or set(raw.get("paper") or {}) - set(tables)
     if bad_tables:
         raise ZooError(f"{where}: entry {raw['name']!r} names tables {sorted(bad_tables)}; "
-                       f"tables are {', '.join(TABLES)} and every `paper` table must be in `tables`")
+                       f"tables are {', '.join(TABLES)} and every `paper` table must be in `tables` "
+                       f"({_OLD_KEYS_HINT})")
     entry = ZooEntry(name=str(raw["name"]), label=str(raw["label"]), overrides=tuple(map(str, raw["overrides"])),
                      tables=tables, paper={t: dict(v) for t, v in (raw.get("paper") or {}).items()})
     pipeline, seg = entry.pipeline, entry.seg
@@ -125,7 +113,7 @@ def load_zoo(path: str | os.PathLike | None = None) -> dict[str, ZooEntry]:
 
 
 def paper_references(path: str | os.PathLike | None = None) -> dict[str, dict[str, dict[str, float]]]:
-    """Paper numbers that belong to no method, per table (e.g. table6's MPICD of the GT images)."""
+    """Paper numbers that belong to no method, per table (e.g. table5's MPICD of the GT images)."""
     data = yaml.safe_load(Path(path or ZOO_FILE).read_text()) or {}
     return data.get("references") or {}
 
@@ -153,6 +141,6 @@ def match_run(overrides, zoo: dict[str, ZooEntry] | None = None) -> ZooEntry | N
 def entries_in(table: str, zoo: dict[str, ZooEntry] | None = None) -> list[ZooEntry]:
     """The entries that are rows of ``table``, in zoo order."""
     if table not in TABLES:
-        raise ZooError(f"unknown table {table!r}; tables are {', '.join(TABLES)}")
+        raise ZooError(f"unknown table {table!r}; tables are {', '.join(TABLES)} ({_OLD_KEYS_HINT})")
     zoo = load_zoo() if zoo is None else zoo
     return [e for e in zoo.values() if table in e.tables]

@@ -23,6 +23,8 @@ import h5py
 import numpy as np
 from PIL import Image
 
+from ulrzoo.io import sha256_file  # noqa: F401  (re-exported: the source readers hash their files with it)
+
 MAX_LISTED = 10   # offending files named in one error message
 
 
@@ -238,15 +240,6 @@ def image_size(path: Path) -> tuple[int, int]:
 # ----------------------------------------------------------------------------------------
 # Checksums for the manifest
 # ----------------------------------------------------------------------------------------
-def sha256_file(path: Path, chunk: int = 1 << 22) -> str:
-    """Hex sha256 of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while block := f.read(chunk):
-            h.update(block)
-    return h.hexdigest()
-
-
 def listing_sha256(root: Path, paths: Iterable[Path]) -> str:
     """Hex sha256 of the sorted ``relative/path<TAB>size-in-bytes`` lines of ``paths`` (one per file).
 

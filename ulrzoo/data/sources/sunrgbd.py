@@ -30,8 +30,22 @@ import h5py
 import numpy as np
 
 from ulrzoo.data.sources import (
-    TREE_CHECKSUM_NOTE, Frame, Source, SourceError, h5_cell_strings, image_size, listing, listing_sha256,
-    mat_keys, mat_strings, open_mat, read_depth_png, read_label_png, read_rgb, require_files, sha256_file,
+    TREE_CHECKSUM_NOTE,
+    Frame,
+    Source,
+    SourceError,
+    h5_cell_strings,
+    image_size,
+    listing,
+    listing_sha256,
+    mat_keys,
+    mat_strings,
+    open_mat,
+    read_depth_png,
+    read_label_png,
+    read_rgb,
+    require_files,
+    sha256_file,
 )
 
 LAYOUTS = ("official", "dformer", "pngset")

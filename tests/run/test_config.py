@@ -1,0 +1,122 @@
+"""The config tree: every pipeline x backbone composes, scale=paper sets the paper's values, bad input fails early."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+from omegaconf import OmegaConf
+
+from ulrzoo.compose import choices
+from ulrzoo.config import ConfigError, compose, validate
+from ulrzoo.plan import PIPELINES
+from ulrzoo.run import build
+
+SEGS = tuple(choices("seg"))  # every backbone in conf/seg/
+
+
+@pytest.mark.parametrize("seg", SEGS)
+@pytest.mark.parametrize("pipeline", PIPELINES + ("hr_seg", "sr_pretrain"))
+def test_every_pair_composes_and_validates(pipeline, seg):
+    cfg = compose([f"+pipeline={pipeline}", f"+seg={seg}"])
+    validate(cfg)
+    assert cfg.pipeline.name == pipeline and cfg.seg.name == seg
+    OmegaConf.to_container(cfg, resolve=True)  # every interpolation resolves
+
+
+def test_depth_needs_an_rgbd_backbone():
+    with pytest.raises(ConfigError, match=r"data\.depth=true .* seg=deeplab is RGB-only"):
+        validate(compose(["+pipeline=ours", "+seg=deeplab", "data.depth=true"]))
+    with pytest.raises(ConfigError, match=r"seg\.depth_source=depth needs .* data\.depth=true"):
+        validate(compose(["+pipeline=ours", "+seg=dformer", "seg.depth_source=depth"]))
+    rgbd = compose(["+pipeline=ours", "+seg=dformer", "data.depth=true"])
+    validate(rgbd)
+    assert rgbd.seg.depth_source == "depth"
+    assert compose(["+pipeline=ours", "+seg=dformer"]).seg.depth_source == "rgb"  # the official RGB-only input
+
+
+def test_dformer_variant_by_scale():
+    assert compose(["+pipeline=fjl", "+seg=dformer", "scale=paper"]).seg.variant == "large"
+    quick = compose(["+pipeline=fjl", "+seg=dformer"]).seg
+    assert quick.variant == "tiny" and list(quick.depths) == [1, 1, 2, 1]
+
+
+def test_ablations_are_config_deltas():
+    ours = compose(["+pipeline=ours", "+seg=deeplab"])
+    assert ours.disc.num_classes == 14 and ours.afe._target_.endswith("TimmFeatures")
+    no_sad = compose(["+pipeline=ours", "+seg=deeplab", "disc=rgb"])
+    assert no_sad.disc.num_classes == 0
+    no_afe = compose(["+pipeline=ours", "+seg=deeplab", "afe=vgg"])
+    assert no_afe.afe._target_.endswith("VGGFeatures")
+    fjl = compose(["+pipeline=fjl", "+seg=deeplab"])
+    assert (fjl.disc.num_classes, fjl.afe._target_) == (0, no_afe.afe._target_)
+
+
+def test_paper_scale_sets_every_value_of_the_paper():
+    cfg = compose(["+pipeline=ours", "+seg=deeplab", "scale=paper"])
+    c = OmegaConf.to_container(cfg, resolve=True)
+    assert (c["scale"]["hr"], c["degrade"]["lr_size"], c["scale"]["sr_in"]) == (384, 16, 96)
+    assert (c["sr"]["num_block"], c["sr"]["num_feat"], c["sr"]["growth"], c["sr"]["scale"]) == (23, 64, 32, 4)
+    assert (c["seg"]["encoder_depth"], c["seg"]["output_stride"]) == (101, 16)
+    assert c["pipeline"]["weights"] == {"l2": 0.5, "fea": 0.01, "adv": 0.01} and c["pipeline"]["alpha"] == 0.3
+    assert c["optim"] == {"_target_": "torch.optim.Adam", "_partial_": True, "lr": 1e-4, "betas": [0.9, 0.999],
+                          "weight_decay": 0.0}
+    assert c["scale"]["batch_size"] == 16 and c["trainer"]["max_epochs"] == 100
+    assert c["pipeline"]["monitor"] == "val/mIoU" and c["num_classes"] == 14 and c["count_background"] is True
+    assert c["degrade"]["method"] == "bicubic" and c["afe"]["_target_"].endswith("RadioFeatures")
+    sam = OmegaConf.to_container(compose(["+pipeline=fjl", "+seg=sam", "scale=paper"]).seg, resolve=True)
+    assert (sam["variant"], sam["img_size"], sam["embed_dim"]) == ("vit_b", 384, None)
+
+
+def test_quick_and_paper_differ_only_in_sizes_and_lengths():
+    quick = OmegaConf.to_container(compose(["+pipeline=ours", "+seg=deeplab"]), resolve=True)
+    paper = OmegaConf.to_container(compose(["+pipeline=ours", "+seg=deeplab", "scale=paper"]), resolve=True)
+    for key in ("pipeline", "optim", "degrade", "num_classes", "count_background", "disc"):
+        if key == "pipeline":
+            quick[key].pop("max_epochs"), paper[key].pop("max_epochs")
+        assert quick[key] == paper[key], key
+    assert quick["sr"]["_target_"] == paper["sr"]["_target_"] and quick["seg"]["_target_"] == paper["seg"]["_target_"]
+
+
+@pytest.mark.parametrize("overrides, keys", [
+    (["+pipeline=ours", "+seg=sam", "~disc"], "pipeline.weights.adv"),
+    (["+pipeline=fjl", "+seg=sam", "~afe"], "afe=null"),
+    (["+pipeline=fjl", "+seg=sam", "pipeline.alpha=1.5"], "pipeline.alpha"),
+    (["+pipeline=fjl", "+seg=sam", "degrade.lr_size=64"], "degrade.lr_size"),
+    (["+pipeline=fjl", "+seg=sam", "scale.sr_in=24"], "scale.hr"),
+    (["+pipeline=pp", "+seg=sam", "pipeline.train=[sr]"], "pipeline.train"),
+    (["+pipeline=fjl", "+seg=sam", "+pipeline.weights.foo=1"], "pipeline.weights"),
+])
+def test_incompatible_combinations_name_the_keys(overrides, keys):
+    with pytest.raises(ConfigError, match=keys.replace(".", r"\.").replace("[", r"\[")):
+        validate(compose(overrides))
+
+
+def test_parts_build_from_config():
+    cfg = compose(["+pipeline=ours", "+seg=deeplab"])
+    disc = build(cfg.disc)
+    assert disc.num_classes == 14
+    assert build(None) is None
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "ulrzoo", *args], capture_output=True, text=True, timeout=120)
+
+
+def test_cli_without_choices_lists_them():
+    out = _cli()
+    assert out.returncode == 2
+    for name in PIPELINES + SEGS:
+        assert name in out.stderr
+
+
+def test_cli_unknown_pipeline_lists_valid_ones():
+    out = _cli("+pipeline=nope", "+seg=sam")
+    assert out.returncode != 0
+    assert "pipeline/nope" in out.stderr and all(p in out.stderr for p in PIPELINES)
+
+
+def test_cli_incompatible_config_exits_with_a_config_error():
+    out = _cli("+pipeline=ours", "+seg=sam", "~disc")
+    assert out.returncode == 2 and "disc=null" in out.stderr
