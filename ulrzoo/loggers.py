@@ -1,4 +1,5 @@
-"""Dashboards: CSV always, wandb (offline unless configured online), TensorBoard on request."""
+"""Dashboards: CSV always, wandb (offline unless configured online), TensorBoard on request; each logger built by
+instantiate from `conf/logger` (`logger.build`)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,8 @@ import netrc
 import os
 from pathlib import Path
 
-from lightning.pytorch.loggers import CSVLogger, Logger, TensorBoardLogger
+from hydra.utils import get_class, instantiate
+from lightning.pytorch.loggers import Logger
 from omegaconf import DictConfig, OmegaConf
 
 
@@ -39,23 +41,26 @@ def wandb_names(cfg: DictConfig) -> tuple[str, str]:
 
 
 def make_loggers(cfg: DictConfig, run_dir: Path, group: str | None = None) -> list[Logger]:
-    """CSV (+ TensorBoard) (+ wandb, named by `wandb_names`; `group` when given wins, e.g. for stages)."""
-    log_dir = run_dir / "logs"
-    # version=None picks the next free version_N: a resumed run adds a folder instead of overwriting the first
-    loggers: list[Logger] = [CSVLogger(str(log_dir), name="csv")]
+    """The dashboards ``logger.csv`` / ``logger.tensorboard`` / ``logger.wandb.enabled`` switch on, each built
+    by instantiate from ``logger.build`` (wandb named by `wandb_names`; `group` when given wins, e.g. for
+    stages; one folder is one wandb run, so a resume continues it)."""
+    log_dir, build = str(run_dir / "logs"), cfg.logger.build
+    loggers: list[Logger] = []
+    if cfg.logger.get("csv", True):
+        loggers.append(instantiate(build.csv, save_dir=log_dir))
     if cfg.logger.tensorboard:
-        loggers.append(TensorBoardLogger(str(log_dir), name="tensorboard"))
+        loggers.append(instantiate(build.tensorboard, save_dir=log_dir))
     w = cfg.logger.wandb
     if w.enabled:
-        from lightning.pytorch.loggers import WandbLogger
-
         default_group, name = wandb_names(cfg)
-        loggers.append(WandbLogger(
-            project=w.project, entity=w.entity, name=name, group=group or default_group,
-            save_dir=str(run_dir), mode=wandb_mode(w.mode),
+        # WandbLogger's own `config` argument collides with instantiate's first parameter: build it from its
+        # class (the node's _target_) with the node's arguments instead.
+        spec = OmegaConf.to_container(build.wandb, resolve=True)
+        cls = get_class(spec.pop("_target_"))
+        loggers.append(cls(
+            **spec, name=name, group=group or default_group, save_dir=str(run_dir), mode=wandb_mode(w.mode),
             id=hashlib.sha1(str(run_dir.resolve()).encode()).hexdigest()[:16],  # same folder, same wandb run
-            resume="allow", config=OmegaConf.to_container(cfg, resolve=True), log_model=False,
-        ))
+            config=OmegaConf.to_container(cfg, resolve=True)))
     return loggers
 
 
