@@ -10,7 +10,15 @@ The check a run makes before it trains is ``ulrzoo.config.check_weights`` (it re
 
 from ulrzoo.io import sha256_file as sha256_of  # noqa: F401
 from ulrzoo.weights.lookup import (  # noqa: F401
-    Located, WeightNeed, default_weights_dir, find_weight, hf_hub_cache, locate, needed_weights, resolve_weight_path,
-    torch_hub_dir, weight_settings,
+    Located,
+    WeightNeed,
+    default_weights_dir,
+    find_weight,
+    hf_hub_cache,
+    locate,
+    needed_weights,
+    resolve_weight_path,
+    torch_hub_dir,
+    weight_settings,
 )
 from ulrzoo.weights.registry import REGISTRY, WeightSpec, known_keys, spec_for  # noqa: F401
