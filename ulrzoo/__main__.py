@@ -1,16 +1,36 @@
-"""`python -m ulrzoo +pipeline=P +seg=S [overrides]`: train (if the recipe trains) and test one pipeline."""
+"""`python -m ulrzoo +pipeline=P +seg=S [overrides]`: train (if the recipe trains) and test one pipeline.
+
+Bad input ends in one line on stderr, before anything trains: a config error (exit 2), or a folder the run
+cannot write, named with the setting that moves it (exit 1).
+"""
 
 from __future__ import annotations
 
+import errno
 import sys
+from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
-from ulrzoo.config import CONF_DIR, ConfigError, check_choices
+from ulrzoo.compose import compose
+from ulrzoo.config import (
+    CONF_DIR,
+    PATH_SETTINGS,
+    ConfigError,
+    check_choices,
+    check_overrides,
+    check_writable,
+    folder_message,
+)
 from ulrzoo.losses import NonFiniteLossError
+from ulrzoo.plan import Plan
+
+# Hydra's own flags that take no value and do not change the composed config (any other flag: no pre-flight).
+_PLAIN_FLAGS = ("-m", "--multirun", "-r", "--run", "--resolve")
+_NOT_WRITABLE = (errno.EACCES, errno.EPERM, errno.EROFS)
 
 
 def register_plugins() -> None:
@@ -31,22 +51,86 @@ def register_plugins() -> None:
         plugins.register(plugin)
 
 
+def preflight(argv: list[str]) -> str | None:
+    """The one-line error for an output or cache folder this process cannot write, or None.
+
+    Runs before Hydra: Hydra makes the run folder under paths.output_dir before the task starts, so a
+    read-only one would otherwise end in Hydra's PermissionError traceback. Anything this check cannot
+    compose (a bad override, a sweep's `a,b` values, Hydra flags) is left to Hydra and validate to report.
+    """
+    if any(a.startswith("-") and a not in _PLAIN_FLAGS for a in argv):
+        return None
+    overrides = [a for a in argv if not a.startswith("-") and not a.lstrip("+~").startswith("hydra")]
+    settings = ["paths.output_dir"]
+    try:
+        cfg = compose(overrides)
+    except Exception:  # noqa: BLE001  (a sweep's `a,b` values, or an error Hydra reports once it composes)
+        try:  # then the folders alone
+            cfg = compose([o for o in overrides if o.split("=", 1)[0].lstrip("+~").split(".", 1)[0] == "paths"])
+        except Exception:  # noqa: BLE001
+            return None
+        if any(a in ("-m", "--multirun") for a in argv):
+            settings.append("paths.cache_dir")  # a sweep's jobs nearly all train stages
+    else:
+        try:
+            plan = Plan.from_config(cfg, overrides)
+            if plan.stage_parts or plan.is_stage:
+                settings.append("paths.cache_dir")
+        except Exception:  # noqa: BLE001  (no choices yet, or a recipe validate will reject)
+            pass
+    try:
+        check_writable(cfg, settings)
+    except ConfigError as err:
+        return str(err)
+    except Exception:  # noqa: BLE001  (a path that does not resolve: Hydra says which)
+        return None
+    return None
+
+
+def _write_error(cfg: DictConfig, err: OSError) -> str | None:
+    """One line for a write into the output or cache folder that failed at run time: the folder and the setting
+    that moves it (None for a path elsewhere, e.g. a dataset file: its traceback says more)."""
+    if err.errno not in _NOT_WRITABLE or not err.filename:
+        return None
+    target = Path(err.filename).absolute()
+    for setting in PATH_SETTINGS:
+        folder = OmegaConf.select(cfg, setting, default=None)
+        if folder and target.is_relative_to(Path(folder).absolute()):
+            why = f"{(err.strerror or type(err).__name__).lower()} on {target}"
+            return folder_message(setting, target.parent, why)
+    return None
+
+
 @hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
 def cli(cfg: DictConfig) -> None:
     from ulrzoo.run import main  # heavy imports after the config is known to be usable
 
     hc = HydraConfig.get()
+    overrides = list(hc.overrides.task)
     try:
+        check_overrides(cfg, overrides)  # a typo'd `+pipline=` is named as such, before "missing choice"
         check_choices(cfg)
-        main(cfg, list(hc.overrides.task), hc.runtime.output_dir)
+        main(cfg, overrides, hc.runtime.output_dir)
     except (ConfigError, NonFiniteLossError) as err:
         kind = "config error" if isinstance(err, ConfigError) else "training stopped"
         print(f"{kind}: {err}", file=sys.stderr)
         if hc.mode == RunMode.MULTIRUN:
             raise  # the launcher records this job as failed; exiting here would end the whole sweep
         sys.exit(2 if isinstance(err, ConfigError) else 1)
+    except OSError as err:
+        message = _write_error(cfg, err)
+        if message is None:
+            raise
+        print(f"error: {message}", file=sys.stderr)
+        if hc.mode == RunMode.MULTIRUN:
+            raise
+        sys.exit(1)
 
 
 if __name__ == "__main__":
     register_plugins()
+    problem = preflight(sys.argv[1:])
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        sys.exit(1)
     cli()

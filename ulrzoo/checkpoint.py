@@ -26,7 +26,7 @@ from ulrzoo.convert import INFERENCE_FORMAT, build_seg, build_sr
 from ulrzoo.errors import CheckpointFormatError
 from ulrzoo.identity import PART_INIT_KEYS, PART_META_KEYS
 from ulrzoo.inference import Preprocess, ULRModel
-from ulrzoo.io import safe_torch_load
+from ulrzoo.io import MODEL_FILE_HINT, safe_torch_load
 from ulrzoo.models.sr import BicubicUpsampler
 from ulrzoo.plan import Plan
 
@@ -149,17 +149,88 @@ def _from_inference_file(path: Path, obj: Mapping) -> LoadedModel:
                        pipeline=str(obj.get("pipeline", "ours")), seg_name="deeplab", run=run)
 
 
+def _lexically_under(path: Path, folder: Path) -> Path | None:
+    """`path` relative to `folder` when it lies inside it as written (no file system look-up), else None."""
+    try:
+        return path.relative_to(folder)
+    except ValueError:
+        return None
+
+
+def _is_folder_written_in(folder: Path, written_in: str) -> bool:
+    """Whether `folder` is where the run wrote it (a relative record: the folder's path ends with it)."""
+    here, then = folder.resolve(), Path(written_in)
+    if then.is_absolute():
+        return here == then.resolve()
+    return len(here.parts) >= len(then.parts) and here.parts[-len(then.parts):] == then.parts
+
+
+def _recorded_candidates(recorded: str, folder: Path, written_in: str | None) -> list[Path]:
+    """Where a path stored in results.json can be now. An absolute path is itself; a relative one was relative
+    to the directory the run was started from, which is the folder's ancestor that `written_in` (the run's
+    own recorded, relative folder) leads down from, else the current directory."""
+    path = Path(recorded)
+    if path.is_absolute():
+        return [path]
+    found = []
+    if written_in and not Path(written_in).is_absolute():
+        parts = Path(written_in).parts
+        here = folder.resolve()
+        if len(here.parts) > len(parts) and here.parts[-len(parts):] == parts:
+            found.append(here.parents[len(parts) - 1] / path)
+    return found + [Path.cwd() / path]
+
+
 def _weights_of_run_folder(folder: Path) -> Path:
-    """A run folder's weights.pt; a stage run's folder names them in results.json (they stay in the stage cache)."""
-    if (folder / "weights.pt").is_file():
-        return folder / "weights.pt"
-    results = folder / "results.json"
-    if results.is_file():
-        weights = (json.loads(results.read_text()).get("checkpoints") or {}).get("weights")
-        if weights and Path(weights).is_file():
-            return Path(weights)
-    raise FileNotFoundError(f"{folder} is a folder without weights.pt; pass a finished run's folder "
-                            "(it has results.json and weights.pt) or a model file")
+    """A run folder's weights.pt; a stage run's folder names them in results.json (they stay in the stage cache).
+
+    Paths in results.json that point into the folder the run was written in are resolved against this
+    folder, never followed back to the original: a copied folder without weights.pt is refused, naming
+    both paths, instead of silently loading another folder's weights.
+    """
+    own = folder / "weights.pt"
+    if own.is_file():
+        return own
+    results_file = folder / "results.json"
+    if not results_file.is_file():
+        raise FileNotFoundError(f"{folder} is a folder without weights.pt; pass a finished run's folder "
+                                "(it has results.json and weights.pt) or a model file")
+    try:
+        results = json.loads(results_file.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise CheckpointFormatError(f"{results_file} is not valid JSON ({err}); pass the run's weights.pt "
+                                    "instead, or rerun the run") from err
+    if not isinstance(results, Mapping):
+        raise CheckpointFormatError(f"{results_file} is not a run's results (a JSON object); pass a weights file")
+    written_in = (results.get("run") if isinstance(results.get("run"), Mapping) else {}).get("dir")
+    recorded = (results.get("checkpoints") if isinstance(results.get("checkpoints"), Mapping) else {}).get("weights")
+    stage = results.get("stage") if isinstance(results.get("stage"), Mapping) else None
+    if not recorded:
+        raise FileNotFoundError(f"{own} is missing and {results_file} names no weights; pass a finished run's "
+                                "folder (it has results.json and weights.pt) or a model file")
+    inside = _lexically_under(Path(recorded), Path(written_in)) if written_in else None
+    if inside is not None:  # the run's own file: it must be in this folder
+        here = folder / inside
+        if here.is_file():
+            return here
+        origin = "" if _is_folder_written_in(folder, written_in) else \
+            f" (it was written in {written_in}; this folder is a copy of it)"
+        raise FileNotFoundError(f"{here} is missing: its results.json names the run's weights {recorded}{origin}. "
+                                "A run folder loads only its own weights: copy weights.pt along with it, or pass "
+                                "the weights file itself as ckpt=")
+    if stage is not None:  # a stage run: its weights legitimately live in the stage cache
+        names = list(dict.fromkeys(str(p) for p in (stage.get("weights"), recorded) if p))
+        for name in names:
+            for candidate in _recorded_candidates(name, folder, written_in):
+                if candidate.is_file():
+                    return candidate
+        raise FileNotFoundError(f"{folder} is the run folder of stage {stage.get('name')!r}, whose weights stay in "
+                                f"the stage cache: {' or '.join(names)} does not exist (the cache was moved or "
+                                f"cleared), and {own} is not there either. Rerun the stage run to train it into "
+                                "the cache again, or pass a weights file as ckpt=")
+    raise FileNotFoundError(f"{own} is missing, and its results.json names weights outside the folder it was "
+                            f"written in ({recorded}, not under {written_in}); a run folder loads only its own "
+                            "weights: copy weights.pt along with it, or pass the weights file itself as ckpt=")
 
 
 def load_checkpoint(path: str | Path) -> LoadedModel:
@@ -167,7 +238,7 @@ def load_checkpoint(path: str | Path) -> LoadedModel:
     path = Path(path)
     if path.is_dir():
         path = _weights_of_run_folder(path)
-    obj = safe_torch_load(path)
+    obj = safe_torch_load(path, hint=MODEL_FILE_HINT)  # not training: retrain=true is no remedy here
     fmt = obj.get("format") if isinstance(obj, Mapping) else None
     if fmt == RUN_FORMAT:
         return _from_run_file(path, obj)

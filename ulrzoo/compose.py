@@ -4,10 +4,14 @@ Resolvers: ``ulrzoo_div`` (integer division that must be exact), ``ulrzoo_tag`` 
 ``ulrzoo_if``, ``ulrzoo_weight`` (a pretrained file's local path, see ulrzoo.weights) and
 ``ulrzoo_weight_key``. The run-folder name (``hydra.run.dir``) is built by ``ulrzoo_tag`` from the task
 overrides, keeping the ones ``ulrzoo.identity.in_folder_name`` keeps.
+
+``compose`` turns Hydra's composition errors (an unknown group option, a key that is not in the config, an
+override that does not parse) into one ConfigError naming the override and what is allowed.
 """
 
 from __future__ import annotations
 
+import difflib
 import hashlib
 import re
 from pathlib import Path
@@ -19,6 +23,7 @@ from ulrzoo.identity import in_folder_name
 from ulrzoo.weights.lookup import resolve_weight_path
 
 CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
+SWEEPS_DIR = CONF_DIR.parent / "sweeps"   # the sweeps search path (hydra_plugins): sweeps/sweep/<name>.yaml
 
 
 def _div(a, b) -> int:
@@ -71,12 +76,79 @@ for _name, _fn in (("ulrzoo_div", _div), ("ulrzoo_tag", _tag), ("ulrzoo_if", _if
 
 
 def choices(group: str) -> list[str]:
-    """The options of a config group, from the files in conf/<group>/."""
-    return sorted(p.stem for p in (CONF_DIR / group).glob("*.yaml"))
+    """The options of a config group, from the files in conf/<group>/ (and sweeps/<group>/)."""
+    return sorted({p.stem for d in (CONF_DIR, SWEEPS_DIR) for p in (d / group).glob("*.yaml")})
 
 
-def compose(overrides: list[str]) -> DictConfig:
-    """Compose `conf/config.yaml` with CLI-style overrides, inside or outside a Hydra app."""
+def is_group(key: str) -> bool:
+    """Whether an override key names a config group (`pipeline`, `seg`, `sweep`, `hydra/launcher`, `seg@x`)
+    rather than a value: `+group=option` appends a choice, which is legitimate."""
+    key = key.lstrip("+~").split("@", 1)[0]
+    return "/" in key or ("." not in key and any((d / key).is_dir() for d in (CONF_DIR, SWEEPS_DIR)))
+
+
+def config_keys(cfg: DictConfig) -> list[str]:
+    """Every dotted key of a composed config (values unresolved: a missing or broken one is still a key)."""
+    out: list[str] = []
+
+    def walk(node, prefix: str) -> None:
+        for key, value in node.items():
+            path = f"{prefix}{key}"
+            out.append(path)
+            if isinstance(value, dict):
+                walk(value, path + ".")
+
+    walk(OmegaConf.to_container(cfg, resolve=False, throw_on_missing=False), "")
+    return out
+
+
+def nearest_keys(key: str, keys: list[str], n: int = 3) -> list[str]:
+    """The keys most like `key` (difflib), whole dotted paths first, then by the last part alone."""
+    near = difflib.get_close_matches(key, keys, n=n, cutoff=0.6)
+    if len(near) < n:  # `+scale.batchsize` ~ `scale.batch_size`, `+epoch` ~ `scale.epochs`: compare leaves too
+        by_leaf: dict[str, list[str]] = {}
+        for k in keys:
+            by_leaf.setdefault(k.rsplit(".", 1)[-1], []).append(k)
+        for leaf in difflib.get_close_matches(key.rsplit(".", 1)[-1], list(by_leaf), n=n, cutoff=0.7):
+            near += [k for k in by_leaf[leaf] if k not in near]
+    return near[:n]
+
+
+def _group_overrides(overrides) -> list[str]:
+    return [str(o) for o in overrides if "=" in str(o) and is_group(str(o).split("=", 1)[0])]
+
+
+def _hydra_error(err: Exception, overrides: list[str]) -> ConfigError | None:
+    """Hydra's composition error -> one ConfigError naming the override and what is allowed (None: not one of them)."""
+    from hydra.errors import ConfigCompositionException, MissingConfigException, OverrideParseException
+
+    if isinstance(err, MissingConfigException) and err.missing_cfg_file:
+        group, _, option = err.missing_cfg_file.rpartition("/")
+        given = [o for o in overrides if o.split("=", 1)[0].lstrip("+~") == group]
+        what = given[-1] if given else f"{group}={option}"
+        allowed = ", ".join(err.options) if err.options else ", ".join(choices(group)) or "none"
+        return ConfigError(f"{what}: there is no config '{err.missing_cfg_file}'; the choices of {group} are: {allowed}")
+    if isinstance(err, OverrideParseException):
+        return ConfigError(f"{err.override}: the override does not parse: {err.message.splitlines()[0]} "
+                           "(see https://hydra.cc/docs/advanced/override_grammar/basic)")
+    if isinstance(err, ConfigCompositionException):
+        message = str(err)
+        found = re.match(r"Could not override '([^']+)'", message)
+        if found:  # a key that is not in the config: name the nearest ones, not Hydra's "use +key" advice
+            key = found.group(1)
+            try:
+                keys = config_keys(_compose(_group_overrides(overrides)))
+            except Exception:  # noqa: BLE001  (best effort: the error itself comes next)
+                keys = []
+            near = nearest_keys(key, keys)
+            return ConfigError(f"{key}: not a key of the config"
+                               + (f"; nearest: {', '.join(near)}" if near else "; list the keys with: "
+                                  "python -m ulrzoo +pipeline=P +seg=S --cfg job"))
+        return ConfigError(message or type(err).__name__)
+    return None
+
+
+def _compose(overrides: list[str]) -> DictConfig:
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
@@ -85,3 +157,20 @@ def compose(overrides: list[str]) -> DictConfig:
         return hydra_compose(config_name="config", overrides=list(overrides))
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         return hydra_compose(config_name="config", overrides=list(overrides))
+
+
+def compose(overrides: list[str]) -> DictConfig:
+    """Compose `conf/config.yaml` with CLI-style overrides, inside or outside a Hydra app.
+
+    Raises ConfigError for an unknown group option (listing the group's choices), a key that is not in
+    the config (listing the nearest keys) or an override that does not parse."""
+    from hydra.errors import HydraException
+
+    overrides = [str(o) for o in overrides]
+    try:
+        return _compose(overrides)
+    except (HydraException, OSError) as err:  # MissingConfigException is an OSError too
+        converted = _hydra_error(err, overrides)
+        if converted is None:
+            raise
+        raise converted from None

@@ -8,12 +8,18 @@
 The overrides choose the data (any `data=` config and its keys); the image size, the degradation and the
 depth input are the model's own (a run's stored config; the authors' chain for their checkpoint). Nothing
 trains. The model runs through ``ulrzoo.inference.ULRModel``, the network every inference path uses. The
-results go to `out` (default `<paths.output_dir>/eval/<model>/<data>`): results.json with an `eval` block
-(model file, data, overrides), the model's `run` identity and the test metrics, as a run writes them.
+results go to `out` (default `<paths.output_dir>/eval/<model>-<model hash>/<data>-<data hash>`): results.json
+with an `eval` block (model file and its sha256, data, overrides, data key), the model's `run` identity and the
+test metrics, as a run writes them. The model hash is the model file's content (two checkpoints of one run
+name never share a folder); the data hash is the resolved data config (folders, label map, splits). A
+results.json already in `out` from another model or other data, or one that is not an eval's, is kept:
+the eval refuses unless `force=true`.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import sys
 import time
 from pathlib import Path
@@ -26,13 +32,14 @@ from torch import nn
 
 from ulrzoo import __version__
 from ulrzoo.checkpoint import LoadedModel, load_checkpoint
-from ulrzoo.cli import KeyValueArgs
+from ulrzoo.cli import KeyValueArgs, boolean
 from ulrzoo.compose import compose
+from ulrzoo.config import check_overrides
 from ulrzoo.data.classes import CLASS_NAMES
 from ulrzoo.errors import CheckpointFormatError, ConfigError
 from ulrzoo.identity import MODEL_ROOTS, override_root
 from ulrzoo.inference import resolve_device
-from ulrzoo.io import atomic_write_json
+from ulrzoo.io import atomic_write_json, sha256_file
 from ulrzoo.metrics.efficiency import efficiency
 from ulrzoo.pipeline import ULRPipeline
 from ulrzoo.plan import Plan
@@ -40,8 +47,10 @@ from ulrzoo.plan import Plan
 ARGS = KeyValueArgs(
     "python -m ulrzoo.eval",
     required={"ckpt": "a run folder or its weights.pt, or a converted authors' checkpoint"},
-    optional={"out": ("", "where results.json goes (default <paths.output_dir>/eval/<model>/<data>)"),
-              "device": ("auto", "auto | cpu | cuda[:N]")},
+    optional={"out": ("", "where results.json goes (default <paths.output_dir>/eval/<model>-<hash>/<data>-<hash>)"),
+              "device": ("auto", "auto | cpu | cuda[:N]"),
+              "force": (False, "overwrite a results.json in out that another model or other data wrote")},
+    types={"force": boolean},
     extra="config overrides choose the dataset: data=sunrgbd data.root=DIR | data=nyuv2 data.root=DIR |\n"
           "  data=folder data.images=DIR data.labels=DIR [data.label_map=nyu40] | data=synthetic",
 )
@@ -59,6 +68,7 @@ def eval_config(model: LoadedModel, overrides: list[str]) -> DictConfig:
     if model.use_depth and not any(o.split("=", 1)[0].lstrip("+") == "data.depth" for o in overrides):
         base.append("data.depth=true")  # an RGB-D model is scored on RGB-D data
     cfg = compose(base + overrides)
+    check_overrides(cfg, overrides)  # a `+data.typo=1` is read by nothing: refuse it, naming the nearest keys
     if model.config is not None:  # a run: its exact sizes and degradation
         OmegaConf.set_struct(cfg, False)
         cfg.scale = OmegaConf.create(model.config["scale"])
@@ -66,21 +76,72 @@ def eval_config(model: LoadedModel, overrides: list[str]) -> DictConfig:
     return cfg
 
 
-def _default_out(cfg: DictConfig, model: LoadedModel) -> Path:
+# data keys that change only the speed of a test pass, never its numbers
+_SPEED_ONLY = frozenset({"batch_size", "eval_batch_size", "num_workers", "pin_memory", "persistent_workers"})
+
+
+def data_key(cfg: DictConfig) -> str:
+    """The data's identity: sha256 of the resolved data config (dataset, folders, label map, splits, depth),
+    with folders as absolute paths (``./x`` and ``/abs/x`` are the same data) and the speed-only keys left out."""
+    spec = OmegaConf.to_container(cfg.data, resolve=True)
+
+    def norm(value):
+        if isinstance(value, dict):
+            return {k: norm(v) for k, v in value.items() if k not in _SPEED_ONLY}
+        if isinstance(value, list):
+            return [norm(v) for v in value]
+        if isinstance(value, str) and ("/" in value or value.startswith(".")) and Path(value).exists():
+            return str(Path(value).resolve())
+        return value
+
+    return hashlib.sha256(json.dumps(norm(spec), sort_keys=True, default=str).encode()).hexdigest()
+
+
+def _default_out(cfg: DictConfig, model: LoadedModel, model_sha: str, data_sha: str) -> Path:
+    """<output_dir>/eval/<readable model>-<model hash>/<data name>-<data hash>: one folder per (model, data)."""
     run = model.run
     name = (f"{run['pipeline']}-{run['seg']}-{run.get('scale')}-seed{run['seed']}" if "seed" in run
             else model.path.stem)
-    return Path(cfg.paths.output_dir) / "eval" / name / str(cfg.data.get("name") or "data")
+    data = str(cfg.data.get("name") or "data")
+    return Path(cfg.paths.output_dir) / "eval" / f"{name}-{model_sha[:8]}" / f"{data}-{data_sha[:8]}"
+
+
+def _refuse_foreign(results_file: Path, model_sha: str, data_sha: str) -> None:
+    """Keep a results.json that another model or other data wrote (or that a run wrote) unless forced."""
+    if not results_file.is_file():
+        return
+    try:
+        old = json.loads(results_file.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        old = None
+    block = old.get("eval") if isinstance(old, dict) else None
+    if not isinstance(block, dict):
+        raise ConfigError(f"eval: {results_file} exists and is not an eval's results (a run's, or unreadable); "
+                          "choose another out= (or pass force=true to overwrite it)")
+    if (block.get("model_sha256"), block.get("data_key")) != (model_sha, data_sha):
+        what = [w for w, same in (("another model file", block.get("model_sha256") == model_sha),
+                                  ("other data", block.get("data_key") == data_sha)) if not same]
+        raise ConfigError(f"eval: {results_file} holds the results of {' and '.join(what)} (model "
+                          f"{block.get('ckpt')}, data {block.get('data')} {block.get('overrides')}); choose "
+                          "another out= or leave it out (the default folder is one per model and data), "
+                          "or pass force=true to overwrite it")
 
 
 def evaluate(ckpt: str | Path, overrides: list[str], out: str | Path | None = None,
-             device: str = "auto") -> dict[str, Any]:
-    """Test a model file on the data the overrides choose; writes and returns results.json's content."""
+             device: str = "auto", force: bool = False) -> dict[str, Any]:
+    """Test a model file on the data the overrides choose; writes and returns results.json's content.
+
+    force: overwrite a results.json in ``out`` that another model or other data wrote (refused otherwise).
+    """
     model = load_checkpoint(ckpt)
     if model.seg is None:
         raise ConfigError(f"eval: {model.path} is an SR-only model ({model.pipeline}); eval scores segmentations")
     cfg = eval_config(model, overrides)
     plan = Plan.from_config(cfg)
+    model_sha, data_sha = sha256_file(model.path), data_key(cfg)
+    out_dir = Path(out) if out else _default_out(cfg, model, model_sha, data_sha)
+    if not force:  # checked before the test pass: a refusal costs nothing
+        _refuse_foreign(out_dir / "results.json", model_sha, data_sha)
     sr = nn.Identity() if model.input == "hr" else model.sr  # PP-384 is scored on the HR image, as in its run
     module = ULRPipeline(sr=sr, seg=model.seg, recipe=plan.recipe.for_inference(), sr_in_size=model.sr_in,
                          num_classes=int(cfg.num_classes), ignore_index=int(cfg.ignore_index),
@@ -95,10 +156,10 @@ def evaluate(ckpt: str | Path, overrides: list[str], out: str | Path | None = No
     batch = next(iter(datamodule.test_dataloader()))
     depth = module._depth(batch)
     cost = efficiency(module.model, module._input(batch)[:1], None if depth is None else depth[:1], dev)
-    out_dir = Path(out) if out else _default_out(cfg, model)
     results = {
-        "eval": {"ckpt": str(model.path), "format": model.format, "data": cfg.data.get("name"),
-                 "overrides": list(overrides), "degradation": repr(instantiate(cfg.degrade)),
+        "eval": {"ckpt": str(model.path), "model_sha256": model_sha, "format": model.format,
+                 "data": cfg.data.get("name"), "data_key": data_sha, "overrides": list(overrides),
+                 "degradation": repr(instantiate(cfg.degrade)),
                  "hr_size": int(cfg.scale.hr), "depth": model.use_depth, "dataset": datamodule.describe(),
                  "ulrzoo_version": __version__},
         "run": {**model.run, "dir": str(out_dir)},
@@ -125,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
         return parsed
     own, overrides = parsed
     try:
-        results = evaluate(own["ckpt"], overrides, own["out"] or None, own["device"])
+        results = evaluate(own["ckpt"], overrides, own["out"] or None, own["device"], own["force"])
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -15,15 +15,24 @@ from __future__ import annotations
 # Spelled in the run-folder path itself (`runs/<pipeline>-<seg>/<scale>-seed<N>`), so not in its suffix.
 FOLDER_KEYS = ("pipeline", "seg", "scale", "seed")
 
-# Override keys that never change what a run trains or how it scores. `x.*` covers every key under x.
-# They are left out of the run-folder suffix and of the identity a run is matched to the zoo by.
-# (trainer.devices / trainer.precision are here as before; see the note of issue #14 on DDP counts.)
+# Override keys left out of the run-folder suffix and of the identity a run is matched to the zoo by
+# (`x.*` covers every key under x). Most never change what a run trains or how it scores; the trainer
+# settings of EXECUTION_SETTINGS below do change its numbers, and are guarded by results.json instead.
 NON_IDENTITY_KEYS = (
     "zoo", "sweep", "retrain", "stage.retrain", "grid_rows",
     "trainer", "trainer.devices", "trainer.accelerator", "trainer.precision", "trainer.enable_progress_bar",
     "logger", "logger.*", "paths.*", "weights.dir", "weights.search_caches",
     "data.num_workers", "data.eval_batch_size", "checkpoint.every_n_train_steps", "hydra.*", "hydra/launcher",
 )
+
+# Settings outside the run's identity that still change its numbers: the process count (the batch each
+# optimiser step averages over, the training order of each rank) and the numeric precision. They stay out of
+# the folder name (a DDP run of a zoo entry is that entry, a sweep's folders do not depend on the machine),
+# so results.json records them as Lightning resolved them (its `execution`), and a run reuses or overwrites
+# only a result made with the same ones (retrain=true replaces it on purpose). The accelerator is recorded
+# too but not compared: CPU and GPU differ by floating-point rounding, as two GPU runs may.
+# name in results.json["execution"] -> the settings that make it, for messages.
+EXECUTION_SETTINGS = {"world_size": "trainer.devices × trainer.num_nodes", "precision": "trainer.precision"}
 
 # Config roots a stage (hr_seg, sr_pretrain) takes from the run that needs it; everything else (pipeline,
 # disc, afe, ...) is the run's own. The stage's cache key then picks what really matters (pipeline.key_parts).

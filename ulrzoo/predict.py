@@ -9,7 +9,10 @@ authors' checkpoint converted by `python -m ulrzoo.convert ulr2ss`. Per image (o
 (colourised prediction with a legend of the classes present), and on request `<name>_sr.npy` /
 `<name>_logits.npy` (raw float32 SR image and logits) and `<name>_lr.png` (the ULR input the networks
 saw). It prints one timing line per image (`<name>: 123.4 ms`). An unreadable file in a folder is named on
-stderr and skipped; the others are written, and the exit status is 1 at the end.
+stderr and skipped; the others are written, and the exit status is 1 at the end. In an input folder, files
+named like predict's own image outputs (`*_pred.png`, `*_vis.png`, `*_lr.png`) are skipped (and counted on
+stderr), so `out` may be the input folder itself: a re-run predicts the same images again, never its own
+outputs (`x_pred_pred.png`). An `out` that cannot be written is one error line naming it (exit 1).
 
 An RGB-D model (trained with data.depth=true) needs `depth=`: a 16-bit PNG of millimetres per image (a
 folder: paired by file stem), native ULR (16x16) or HR, reduced by the model's own degradation.
@@ -31,6 +34,7 @@ from __future__ import annotations
 
 import io
 import sys
+import tempfile
 import time
 from collections.abc import Iterator, Mapping
 from pathlib import Path
@@ -47,11 +51,21 @@ from ulrzoo.inference import Inference, prepare_pil, prepare_run, resolve_device
 from ulrzoo.io import atomic_write_bytes
 from ulrzoo.viz import save_image_atomic
 
-__all__ = ["IMAGE_SUFFIXES", "VIDEO_SUFFIXES", "ARGS", "load_predictor", "prepare_pil", "render_vis",
-           "iter_inputs", "write_outputs", "main"]
+__all__ = ["IMAGE_SUFFIXES", "VIDEO_SUFFIXES", "OUTPUT_IMAGE_TAGS", "ARGS", "OutputFolderError", "load_predictor",
+           "prepare_pil", "render_vis", "iter_inputs", "is_own_output", "write_outputs", "main"]
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov")
+OUTPUT_IMAGE_TAGS = ("_pred", "_vis", "_lr")   # <name><tag>.png: the images write_outputs writes
+
+
+class OutputFolderError(RuntimeError):
+    """The output folder cannot be created or written; the message names it."""
+
+
+def is_own_output(path: Path) -> bool:
+    """Whether `path` is named like one of predict's own image outputs (<name>_pred.png, _vis.png, _lr.png)."""
+    return path.suffix.lower() == ".png" and path.stem.endswith(OUTPUT_IMAGE_TAGS)
 
 ARGS = KeyValueArgs(
     "python -m ulrzoo.predict",
@@ -139,10 +153,18 @@ def _open_or_error(path: Path) -> Image.Image | ValueError:
         return err
 
 
+def _own_outputs_in(folder: Path) -> list[Path]:
+    return sorted(p for p in folder.iterdir() if p.is_file() and is_own_output(p))
+
+
 def _folder_images(folder: Path) -> list[tuple[str, Path]]:
-    files = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES)
+    # predict's own outputs are never inputs: with out = the input folder a re-run would segment its maps
+    files = sorted(p for p in folder.iterdir()
+                   if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES and not is_own_output(p))
     if not files:
-        raise ValueError(f"predict: no {'/'.join(IMAGE_SUFFIXES)} images in folder {folder}")
+        skipped = len(_own_outputs_in(folder))
+        also = f" (the {skipped} *_pred/_vis/_lr.png file(s) there are predict's outputs, skipped)" if skipped else ""
+        raise ValueError(f"predict: no {'/'.join(IMAGE_SUFFIXES)} images in folder {folder}{also}")
     stems = [p.stem for p in files]
     # a.png and a.jpg would write the same outputs: keep the suffix in such names
     return [(p.stem if stems.count(p.stem) == 1 else f"{p.stem}_{p.suffix.lower()[1:]}", p) for p in files]
@@ -208,6 +230,18 @@ def _depth_lookup(depth: str) -> callable:
     return lookup
 
 
+def _writable_folder(folder: Path) -> Path:
+    """Create `folder` and prove it writable with a throw-away file, or one error naming it."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as err:
+        raise OutputFolderError(f"predict: cannot write to the output folder {folder} "
+                                f"({err.strerror or type(err).__name__}); choose another out= or make it writable") from None
+    return folder
+
+
 def main(argv: list[str] | None = None) -> int:
     """CLI entry; returns the exit status (0 ok, 1 runtime error or a skipped file, 2 usage error)."""
     parsed = ARGS.parse(sys.argv[1:] if argv is None else argv)
@@ -219,13 +253,15 @@ def main(argv: list[str] | None = None) -> int:
     failed: list[str] = []
     try:
         total, items = iter_inputs(settings["input"])
+        if Path(settings["input"]).is_dir() and (skipped := _own_outputs_in(Path(settings["input"]))):
+            print(f"predict: skipping {len(skipped)} file(s) named like predict's own outputs "
+                  f"(*_pred.png, *_vis.png, *_lr.png) in {settings['input']}", file=sys.stderr)
+        out_dir = _writable_folder(Path(settings["out"]))   # before the model loads: a bad out costs nothing
         predictor = load_predictor(settings["ckpt"], settings["device"])
         depth_of = _depth_lookup(settings["depth"]) if settings["depth"] else None
         if predictor.model.use_depth and depth_of is None:
             raise ValueError("predict: this model segments RGB-D input (trained with data.depth=true); give "
                              "depth=FILE|DIR (16-bit PNG in millimetres, paired with the images by stem)")
-        out_dir = Path(settings["out"])
-        out_dir.mkdir(parents=True, exist_ok=True)
         for name, image in tqdm(items, total=total, desc="predict", unit="img", file=sys.stderr):
             try:
                 if isinstance(image, Exception):
@@ -235,7 +271,12 @@ def main(argv: list[str] | None = None) -> int:
                 if predictor.device.type == "cuda":
                     torch.cuda.synchronize(predictor.device)
                 elapsed_ms = (time.perf_counter() - start) * 1000
-                write_outputs(out_dir, name, result, settings["save_sr"], settings["save_logits"], settings["save_lr"])
+                try:
+                    write_outputs(out_dir, name, result, settings["save_sr"], settings["save_logits"],
+                                  settings["save_lr"])
+                except OSError as err:  # the folder, not this image: stop (OutputFolderError is not caught below)
+                    raise OutputFolderError(f"predict: cannot write {name}'s outputs to {out_dir} "
+                                            f"({err.strerror or err}); choose another out=") from None
                 tqdm.write(f"{name}: {elapsed_ms:.1f} ms", file=sys.stdout)
             except (ValueError, OSError) as err:  # one bad file: name it, keep going with the others
                 failed.append(name)

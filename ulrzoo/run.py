@@ -6,10 +6,15 @@ A stage (hr_seg, sr_pretrain) goes through the same `execute` as any run, inside
 from __future__ import annotations
 
 import json
+import logging
+import os
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import lightning as L
+from filelock import FileLock, Timeout
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from torch import nn
@@ -17,15 +22,16 @@ from torch import nn
 from ulrzoo import __version__
 from ulrzoo.callbacks import AtomicCheckpointIO, SampleGrid
 from ulrzoo.checkpoint import build_sr_part, instantiate_part, run_identity, run_weights_file
+from ulrzoo.compose import compose
 from ulrzoo.config import ConfigError, validate
 from ulrzoo.data.classes import CLASS_NAMES
-from ulrzoo.identity import STAGE_INHERITED_ROOTS, stage_run_accepts
+from ulrzoo.identity import EXECUTION_SETTINGS, STAGE_INHERITED_ROOTS, stage_run_accepts
 from ulrzoo.io import atomic_torch_save, atomic_write_bytes, atomic_write_json, atomic_write_text, safe_torch_load
 from ulrzoo.loggers import finish_wandb, make_loggers
 from ulrzoo.metrics.efficiency import efficiency
 from ulrzoo.metrics.semantic import SegMetrics
 from ulrzoo.pipeline import ULRPipeline
-from ulrzoo.plan import Plan
+from ulrzoo.plan import Plan, stage_overrides
 from ulrzoo.stages import StageRecord, ensure_stage
 from ulrzoo.summary import format_summary
 
@@ -92,8 +98,10 @@ def make_trainer(cfg: DictConfig, run_dir: Path, label: str, loggers) -> tuple[L
 def location_prior_scores(cfg: DictConfig, datamodule) -> dict:
     """The baseline every model must beat: the most frequent training class at each pixel, on the test split."""
     prior = datamodule.location_prior()
-    metric = SegMetrics(int(cfg.num_classes), int(cfg.ignore_index), bool(cfg.count_background))
-    for batch in datamodule.test_dataloader():
+    # every test image in this process (rank 0 alone under DDP): no share, and no all-gather at compute
+    metric = SegMetrics(int(cfg.num_classes), int(cfg.ignore_index), bool(cfg.count_background),
+                        sync_on_compute=False)
+    for batch in datamodule.whole_split_dataloader("test"):
         label = batch["label"]
         metric.update(prior.expand_as(label), label)
     m = metric.compute()
@@ -101,21 +109,163 @@ def location_prior_scores(cfg: DictConfig, datamodule) -> dict:
 
 
 def _first_test_batch(module: ULRPipeline, datamodule):
-    batch = next(iter(datamodule.test_dataloader()))
+    batch = next(iter(datamodule.whole_split_dataloader("test")))
     depth = module._depth(batch)
     return module._input(batch)[:1], None if depth is None else depth[:1]
 
 
+# Set by launchers (Lightning's DDP, torchrun, srun) in each process of a distributed run; a non-zero one marks
+# a process started for another rank: it reruns the command while the first process holds the run lock.
+_RANK_VARIABLES = ("RANK", "LOCAL_RANK", "NODE_RANK", "GROUP_RANK", "SLURM_PROCID", "JSM_NAMESPACE_RANK")
+
+
+def _first_process() -> bool:
+    return all(os.environ.get(k, "0").strip() in ("", "0") for k in _RANK_VARIABLES)
+
+
+@contextmanager
+def run_lock(run_dir: Path) -> Iterator[bool]:
+    """Hold ``<run_dir>.run.lock`` (beside the folder, as the stage locks are) while a run trains and tests,
+    so a second identical command waits, then finds results.json and reuses it. Yields whether it waited.
+
+    Only the first process of a DDP run takes it: the other ranks are its own children, rerunning the command.
+    """
+    if not _first_process():
+        yield False
+        return
+    path = run_dir.parent / f"{run_dir.name}.run.lock"
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        lock = FileLock(str(path))
+        try:
+            lock.acquire(timeout=0)
+            waited = False
+        except Timeout:
+            print(f"[ulrzoo] run {run_dir}: another command is running it (it holds {path}); waiting for it to "
+                  "finish", flush=True)
+            lock.acquire()
+            waited = True
+    except OSError as err:
+        raise ConfigError(f"cannot create the run lock {path} ({err.strerror or err}): make {path.parent} writable, "
+                          "or put the runs elsewhere with paths.output_dir (stages: paths.cache_dir)") from None
+    try:
+        yield waited
+    finally:
+        lock.release()
+
+
+def execution_of(trainer: L.Trainer) -> dict:
+    """The settings outside the run's identity that its numbers depend on, as Lightning resolved them
+    (results.json's ``execution``; ``identity.EXECUTION_SETTINGS`` says which ones a reuse compares)."""
+    return {"world_size": int(trainer.world_size), "devices": int(trainer.num_devices),
+            "num_nodes": int(trainer.num_nodes), "precision": str(trainer.precision),
+            "accelerator": type(trainer.accelerator).__name__.removesuffix("Accelerator").lower()}
+
+
+# Lightning's short precision names and the full ones it resolves them to.
+_PRECISION_ALIASES = {"16": "16-mixed", "bf16": "bf16-mixed", "32": "32-true", "64": "64-true"}
+
+
+def _as_configured(settings: dict) -> dict:
+    """The execution read from the settings alone, for a Trainer this machine cannot build (a GPU run's folder
+    read on a CPU machine): "auto" or -1 devices are unknown (None), and an unknown value is not compared."""
+    devices, count = settings.get("devices", 1), None
+    if isinstance(devices, (list, tuple)):
+        count = len(devices)
+    elif str(devices).strip().isdigit():
+        count = int(str(devices).strip())
+    nodes = int(settings.get("num_nodes", 1) or 1)
+    precision = str(settings.get("precision", "32-true"))
+    return {"world_size": None if count is None else count * nodes, "devices": count, "num_nodes": nodes,
+            "precision": _PRECISION_ALIASES.get(precision, precision), "accelerator": settings.get("accelerator")}
+
+
+def requested_execution(trainer_cfg) -> dict:
+    """What these trainer settings resolve to on this machine ("auto" devices, 32 -> "32-true"): Lightning's
+    own resolution, through a Trainer that is built and never run."""
+    if isinstance(trainer_cfg, DictConfig):
+        trainer_cfg = OmegaConf.to_container(trainer_cfg, resolve=True)
+    kwargs = {k: trainer_cfg[k] for k in ("accelerator", "devices", "num_nodes", "precision") if k in trainer_cfg}
+    rank_zero_log = logging.getLogger("lightning.pytorch.utilities.rank_zero")
+    level = rank_zero_log.level
+    rank_zero_log.setLevel(logging.WARNING)  # its "GPU available..." lines belong to the real Trainer
+    try:
+        probe = L.Trainer(**kwargs, logger=False, enable_checkpointing=False, enable_progress_bar=False,
+                          enable_model_summary=False)
+    except Exception:  # Lightning raises several types for settings this machine cannot run
+        return _as_configured(kwargs)
+    finally:
+        rank_zero_log.setLevel(level)
+    return execution_of(probe)
+
+
+def _made_with(results: dict, run_dir: Path) -> dict | None:
+    """How a finished result was made: its record, or for a results.json older than the record, what the
+    trainer settings of its config.yaml resolve to; None when neither says."""
+    if results.get("execution"):
+        return results["execution"]
+    config = run_dir / "config.yaml"
+    if config.is_file():
+        trainer = OmegaConf.load(config).get("trainer")
+        if trainer is not None:
+            return requested_execution(trainer)
+    return None
+
+
+def _describe(execution: dict) -> str:
+    n = execution.get("world_size")
+    return f"{n} process{'' if n == 1 else 'es'} at precision {execution.get('precision')}"
+
+
+_SETTING_WORDS = {"world_size": "the process count", "precision": "the precision"}
+
+
+def check_same_execution(made: dict | None, asked: dict, results_path: Path, elsewhere: str = "paths.output_dir") -> None:
+    """Refuse to reuse (or, by running, overwrite) a result made with other number-changing settings."""
+    if made is None:
+        return
+    differ = [k for k in EXECUTION_SETTINGS
+              if made.get(k) is not None and asked.get(k) is not None and made[k] != asked[k]]
+    if differ:
+        what = " and ".join(f"{_SETTING_WORDS[k]} ({EXECUTION_SETTINGS[k]})" for k in differ)
+        raise ConfigError(
+            f"{results_path} was made with {_describe(made)}; this run asks for {_describe(asked)}. {what[0].upper()}"
+            f"{what[1:]} {'is' if len(differ) == 1 else 'are'} not part of the run-folder name but change"
+            f"{'s' if len(differ) == 1 else ''} the numbers, so that result is neither reused nor overwritten: run "
+            f"with its settings to reuse it, add retrain=true to replace it, or set {elsewhere} to another folder to "
+            "keep both")
+
+
+def _finished(cfg: DictConfig, run_dir: Path, waited: bool, trainer_cfg=None) -> dict | None:
+    """The results of a run finished in ``run_dir`` (marked ``reused``), or None when it must run here."""
+    results_path = run_dir / "results.json"
+    if cfg.retrain or not results_path.exists():
+        if waited and not cfg.retrain:
+            print(f"[ulrzoo] run {run_dir}: the other command left no results.json (it failed or was stopped); "
+                  "running it here", flush=True)
+        return None
+    results = json.loads(results_path.read_text())
+    check_same_execution(_made_with(results, run_dir),
+                         requested_execution(cfg.trainer if trainer_cfg is None else trainer_cfg), results_path)
+    if waited:
+        print(f"[ulrzoo] run {run_dir}: the other command finished it; reusing the results it wrote", flush=True)
+    return {**results, "reused": True}
+
+
 def execute(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = None) -> dict:
-    """Run one pipeline (or stage) into `run_dir`; returns the results that results.json holds."""
+    """Run one pipeline (or stage) into `run_dir`, under its run lock; returns the results that results.json
+    holds (a finished run's own, marked ``reused``, when results.json exists and retrain is false)."""
     plan = validate(cfg, overrides or [])
     run_dir = Path(run_dir)
-    results_path = run_dir / "results.json"
-    if results_path.exists() and not cfg.retrain:
-        results = json.loads(results_path.read_text())
-        results["reused"] = True
-        return results
+    with run_lock(run_dir) as waited:
+        finished = _finished(cfg, run_dir, waited)
+        if finished is not None:
+            return finished
+        return _run(cfg, run_dir, overrides or [], plan)
 
+
+def _run(cfg: DictConfig, run_dir: Path, overrides: list[str], plan: Plan) -> dict:
+    results_path = run_dir / "results.json"
     t_start = time.perf_counter()
     stages = resolve_stages(cfg, overrides or [], plan)
     t_stages = time.perf_counter() - t_start
@@ -133,6 +283,10 @@ def execute(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = 
         ckpt, last_ckpt = callbacks["checkpoint"], callbacks["last_checkpoint"]
         t0 = time.perf_counter()
         trained = plan.trains and int(p.max_epochs) > 0
+        try:  # before any training: a split smaller than the process count would hang the evaluation
+            datamodule.check_eval_shares(trainer.world_size, ("val", "test") if trained else ("test",))
+        except ValueError as err:
+            raise ConfigError(str(err)) from None
         best = None
         if trained:
             last = run_dir / "checkpoints" / "last.ckpt"
@@ -146,10 +300,9 @@ def execute(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = 
         trainer.test(module, datamodule=datamodule, verbose=False)
         test = {**module.test_results, "class_names": list(CLASS_NAMES), "scored_image": plan.scored_image}
         t_test = time.perf_counter() - t0
-        prior = location_prior_scores(cfg, datamodule) if module.seg is not None else None
-
         if not trainer.is_global_zero:
             return {"test": test}
+        prior = location_prior_scores(cfg, datamodule) if module.seg is not None else None
         weights_path = atomic_torch_save(run_dir / "weights.pt",
                                         run_weights_file(module.export_weights(), cfg, overrides))
         x, depth = _first_test_batch(module, datamodule)
@@ -157,6 +310,7 @@ def execute(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = 
         grid, samples = callbacks["samples"].save(run_dir, with_sr=module.scores_sr)
         results = {
             "run": {**run_identity(cfg, overrides), "dir": str(run_dir), "ulrzoo_version": __version__},
+            "execution": execution_of(trainer),
             "test": test,
             "val": {"monitor": module.recipe.monitor,
                     "best": None if ckpt.best_model_score is None else float(ckpt.best_model_score)},
@@ -181,17 +335,29 @@ def stage_as_run(cfg: DictConfig, run_dir: str | Path, overrides: list[str]) -> 
     stage cache exactly as for the runs that need it, so a sweep trains it once; the run folder shows it
     (results.json, config.yaml, samples, grid; the weights stay in the cache, results.json points to them)."""
     run_dir = Path(run_dir)
-    if (run_dir / "results.json").exists() and not cfg.retrain:
-        return {**json.loads((run_dir / "results.json").read_text()), "reused": True}
     ignored = [o for o in overrides if not stage_run_accepts(o, cfg.pipeline.name)]
     if ignored:
         raise ConfigError(f"{ignored}: a stage run ({cfg.pipeline.name}) takes only the overrides its cache key "
                           f"covers ({', '.join(sorted(STAGE_INHERITED_ROOTS))}); e.g. "
                           f"scale.epochs.{cfg.pipeline.name}=N sets its length")
+    with run_lock(run_dir) as waited:
+        # the stage trains with its own trainer settings (one device: plan.stage_overrides), so a result is
+        # judged against those, not against the devices the command asked for
+        stage_trainer = compose(stage_overrides(overrides, cfg.pipeline.name)).trainer
+        finished = _finished(cfg, run_dir, waited, stage_trainer)
+        if finished is not None:
+            return finished
+        return _show_stage(cfg, run_dir, overrides, stage_trainer)
+
+
+def _show_stage(cfg: DictConfig, run_dir: Path, overrides: list[str], stage_trainer) -> dict:
     record = ensure_stage(cfg.pipeline.name, overrides, cfg.paths.cache_dir, train=execute,
                           retrain=bool(cfg.retrain or cfg.stage.retrain), needed_by="this run")
     source = Path(record.dir)
     results = json.loads((source / "results.json").read_text())
+    if record.status == "reused":  # the stage key leaves the trainer out: a cached stage may be made otherwise
+        check_same_execution(_made_with(results, source), requested_execution(stage_trainer),
+                             source / "results.json", elsewhere="paths.cache_dir")
     for key, name in (("config", "config.yaml"), ("samples", "samples.npz"), ("qualitative", "qualitative.png")):
         if (source / name).is_file():
             atomic_write_bytes(run_dir / name, (source / name).read_bytes())

@@ -3,7 +3,8 @@
 A stage is an ordinary run of this framework composed with `+pipeline=<stage>` and the run's own data,
 degradation, model, scale and seed overrides (``ulrzoo.plan.stage_overrides``; the key: ``plan.stage_key``).
 Its folder `<cache_dir>/<stage>-<key>/` is complete once `stage.json` exists; a file lock makes concurrent
-runs (sweep jobs) train each stage once.
+runs (sweep jobs) train each stage once. The stage's config is validated before its folder is made, and a
+training that fails before its first checkpoint leaves no folder behind (one with checkpoints stays: it resumes).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from filelock import FileLock
 from omegaconf import DictConfig, OmegaConf
 
 from ulrzoo.compose import compose
+from ulrzoo.config import validate
 from ulrzoo.io import atomic_write_json
 from ulrzoo.plan import STAGE_FOR_PART, stage_key, stage_overrides  # noqa: F401  (STAGE_FOR_PART re-exported)
 
@@ -36,6 +38,11 @@ class StageRecord:
         return asdict(self)
 
 
+def has_checkpoint(stage_dir: Path) -> bool:
+    """Whether an interrupted stage training left a checkpoint to resume from."""
+    return any((stage_dir / "checkpoints").glob("*.ckpt"))
+
+
 def ensure_stage(
     stage: str,
     run_overrides: list[str],
@@ -45,7 +52,9 @@ def ensure_stage(
     needed_by: str = "",
 ) -> StageRecord:
     """Return the cached stage, training it first (under a lock) when it is missing or `retrain` is set."""
-    cfg = compose(stage_overrides(run_overrides, stage))
+    overrides = stage_overrides(run_overrides, stage)
+    cfg = compose(overrides)
+    validate(cfg, overrides)  # a config the stage cannot run fails here, before its folder exists
     key = stage_key(cfg)
     cache_dir = Path(cache_dir)
     cache_dir.mkdir(parents=True, exist_ok=True)
@@ -65,7 +74,12 @@ def ensure_stage(
         reason = "resuming an interrupted training" if (stage_dir / "checkpoints" / "last.ckpt").exists() else "not in the cache"
         print(f"[ulrzoo] stage {stage} [{key}]{why}: {reason}, training it now -> {stage_dir}", flush=True)
         t0 = time.perf_counter()
-        train(cfg, stage_dir)
+        try:
+            train(cfg, stage_dir)
+        except BaseException:  # Ctrl-C too: a folder without a checkpoint holds nothing to resume from
+            if not has_checkpoint(stage_dir):
+                shutil.rmtree(stage_dir, ignore_errors=True)
+            raise
         record = StageRecord(stage, key, str(stage_dir), str(stage_dir / "weights.pt"), "trained",
                              round(time.perf_counter() - t0, 2))
         atomic_write_json(marker, {"record": record.to_dict(), "config": OmegaConf.to_container(cfg, resolve=True)})

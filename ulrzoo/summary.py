@@ -17,7 +17,8 @@ def format_summary(results: dict) -> str:
         lines.append("finished earlier: nothing retrained (retrain=true runs it again)")
     if results.get("stages"):
         for part, st in results["stages"].items():
-            how = f"trained now in {st['seconds']:.0f} s" if st["status"] == "trained" else "reused from the cache"
+            when = "when it ran" if results.get("reused") else "now"
+            how = f"trained {when} in {st['seconds']:.0f} s" if st["status"] == "trained" else "reused from the cache"
             lines.append(f"stage  {st['name']:<12} [{st['key']}] -> {part}: {how}")
     else:
         lines.append("stages: none")

@@ -15,4 +15,4 @@ pipeline:
   max_epochs: ${scale.epochs.hr_seg}
   monitor: val/mIoU
   key_ignore: [data.degradation]   # the HR segmenter never sees the LR image
-  key_parts: [pipeline, data, seg, optim, seed, num_classes, ignore_index, count_background, scale.batch_size, scale.limit_train_batches]
+  key_parts: [pipeline, data, seg, optim, seed, num_classes, ignore_index, count_background, scale.batch_size, scale.limit_train_batches, trainer.precision]

@@ -19,4 +19,4 @@ pipeline:
   max_epochs: ${scale.epochs.sr_pretrain}
   monitor: val/psnr
   key_ignore: [data.depth]   # SR pretraining never sees the depth frame
-  key_parts: [pipeline, data, degrade, sr, disc, afe, optim, seed, scale.batch_size, scale.limit_train_batches]
+  key_parts: [pipeline, data, degrade, sr, disc, afe, optim, seed, scale.batch_size, scale.limit_train_batches, trainer.precision]

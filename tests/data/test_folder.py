@@ -234,7 +234,7 @@ def test_unreadable_files_are_named(tmp_path):
 
 def test_label_size_differs_from_image(tmp_path):
     images, labels = make_folder(tmp_path, {"a": (rgb(40, 40), ids(40, 36))})
-    with pytest.raises(FolderDataError, match=r"a\.png is 36x40 but a\.png is 40x40"):
+    with pytest.raises(FolderDataError, match=r"label \S*labels/a\.png is 36x40 but image \S*images/a\.png is 40x40"):
         FolderScenes(images, labels, HR, DEG)
 
 

@@ -73,6 +73,29 @@ def _lock_is_free(lock_path: Path) -> bool:
         os.close(fd)   # closing releases any lock taken here
 
 
+def _refuse_live_partial(out: Path) -> None:
+    for partial in sorted(out.parent.glob(f"{out.name}.partial-*")):
+        if not _lock_is_free(partial / _LOCK):
+            raise CacheError(f"another prepare is writing {partial} right now; wait for it to finish")
+
+
+def check_target(out: str | Path, force: bool = False) -> None:
+    """Refuse an ``out`` that a prepare may not write, before any work: an existing cache without ``force``,
+    anything else that is in the way, or a partial folder another prepare is writing.
+
+    Raises:
+        CacheError: naming ``out`` and what to do.
+    """
+    out = Path(os.path.abspath(out))
+    if out.exists():
+        if not out.is_dir() or (not (out / MANIFEST).is_file() and any(out.iterdir())):
+            raise CacheError(f"{out} exists and is not a prepared cache; choose another --out or remove it")
+        if (out / MANIFEST).is_file() and not force:
+            raise CacheError(f"{out} already holds a prepared cache; pass --force to replace it "
+                             "(the old one is kept until the new one is complete)")
+    _refuse_live_partial(out)
+
+
 class CacheWriter:
     """Writes one cache atomically (use as a context manager; call :meth:`commit` at the end).
 
@@ -112,13 +135,7 @@ class CacheWriter:
             shutil.rmtree(self.partial, ignore_errors=True)
 
     def _refuse_existing(self) -> None:
-        if not self.out.exists():
-            return
-        if not self.out.is_dir() or (not (self.out / MANIFEST).is_file() and any(self.out.iterdir())):
-            raise CacheError(f"{self.out} exists and is not a prepared cache; choose another --out or remove it")
-        if (self.out / MANIFEST).is_file() and not self.force:
-            raise CacheError(f"{self.out} already holds a prepared cache; pass --force to replace it "
-                             "(the old one is kept until the new one is complete)")
+        check_target(self.out, self.force)
 
     def _remove_stale_partials(self) -> None:
         for stale in sorted(self.out.parent.glob(f"{self.out.name}.partial-*")):

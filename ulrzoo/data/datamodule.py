@@ -137,6 +137,31 @@ class ResumableLoader(DataLoader):
         self.sampler.set_epoch(self._resume["epoch"])
 
 
+class EvalShareSampler(DistributedSampler):
+    """A DDP rank's share of an evaluation split: one contiguous block of it, in dataset order, unpadded.
+
+    torch's DistributedSampler (which Lightning would put in otherwise) pads every share to the same length
+    by repeating the first items, so under DDP some images were scored twice (68 for a 67-image split).
+    Here the shares are disjoint and together hold every item once (block sizes differ by at most one,
+    which is harmless in evaluation: no gradient all-reduce, the metric states are summed once, at compute).
+    Contiguous blocks keep rank 0's first images those of a one-process run (the qualitative grid and
+    samples.npz show the same images). A DistributedSampler subclass: Lightning keeps it as it is.
+    """
+
+    def __init__(self, dataset: Dataset, num_replicas: int, rank: int) -> None:
+        super().__init__(dataset, num_replicas=num_replicas, rank=rank, shuffle=False, drop_last=False)
+        self.total_size = len(dataset)
+        per, extra = divmod(self.total_size, num_replicas)
+        self.first = rank * per + min(rank, extra)
+        self.num_samples = per + (rank < extra)
+
+    def __iter__(self):
+        return iter(range(self.first, self.first + self.num_samples))
+
+    def __len__(self) -> int:
+        return self.num_samples
+
+
 _STAGE_SPLITS: dict[str | None, tuple[str, ...]] = {
     "fit": ("train", "val"),
     "validate": ("val",),
@@ -217,26 +242,51 @@ class ULRDataModule(L.LightningDataModule):
         return self.datasets[name]
 
     # --- loaders ----------------------------------------------------------------------
-    def _loader(self, name: str, batch_size: int, shuffle: bool) -> DataLoader:
+    def _world(self) -> tuple[int, int]:
+        """(processes, this one's rank) of the attached Trainer; (1, 0) outside one."""
+        trainer = getattr(self, "trainer", None)
+        return (int(trainer.world_size), int(trainer.global_rank)) if trainer is not None else (1, 0)
+
+    def _loader(self, name: str, batch_size: int, shuffle: bool, distributed: bool = True) -> DataLoader:
         ds = self._build(name)
         common = dict(num_workers=self.num_workers, persistent_workers=self.num_workers > 0, pin_memory=self.pin_memory)
+        world, rank = self._world() if distributed else (1, 0)
         if shuffle:  # the training order: a function of (seed, epoch), resumable mid-epoch
-            trainer = getattr(self, "trainer", None)
-            world, rank = (int(trainer.world_size), int(trainer.global_rank)) if trainer is not None else (1, 0)
             return ResumableLoader(ds, batch_size=batch_size, seed=self.seed, num_replicas=world, rank=rank, **common)
+        sampler = None
+        if world > 1:
+            self.check_eval_shares(world, (name,))
+            sampler = EvalShareSampler(ds, num_replicas=world, rank=rank)  # every image scored once under DDP
         # a generator of its own: an evaluation pass draws its worker seed from it, not from the training RNG
-        return DataLoader(ds, batch_size=batch_size, shuffle=False, drop_last=False,
+        return DataLoader(ds, batch_size=batch_size, shuffle=False, sampler=sampler, drop_last=False,
                           generator=torch.Generator().manual_seed(self.seed), **common)
+
+    def check_eval_shares(self, world: int, splits: tuple[str, ...] = ("val", "test")) -> None:
+        """Raise ValueError when an evaluation split has fewer images than processes: a rank without a batch
+        skips the epoch's hooks, and the others would wait for its metrics forever."""
+        for name in splits:
+            if name in self.splits and world > 1 and len(self._build(name)) < world:
+                n = len(self._build(name))
+                raise ValueError(f"the {name} split has {n} images but the trainer runs {world} processes, and "
+                                 f"each needs at least one: use trainer.devices<={max(n, 1)} or a larger split "
+                                 f"(data.splits.{name})")
 
     def train_dataloader(self) -> DataLoader:
         """The training loader (a :class:`ResumableLoader`: its order and position come back on resume)."""
         return self._loader("train", self.batch_size, shuffle=True)
 
     def val_dataloader(self) -> DataLoader:
+        """The validation loader; under DDP this rank's unpadded share (:class:`EvalShareSampler`)."""
         return self._loader("val", self.eval_batch_size, shuffle=False)
 
     def test_dataloader(self) -> DataLoader:
+        """The test loader; under DDP this rank's unpadded share (:class:`EvalShareSampler`)."""
         return self._loader("test", self.eval_batch_size, shuffle=False)
+
+    def whole_split_dataloader(self, name: str = "test") -> DataLoader:
+        """Every item of a split, in order, in this process, whatever the Trainer's processes (the location
+        prior, the efficiency probe: work done outside the Trainer's distributed loops)."""
+        return self._loader(name, self.eval_batch_size, shuffle=False, distributed=False)
 
     def predict_dataloader(self) -> DataLoader:
         return self.test_dataloader()

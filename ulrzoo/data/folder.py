@@ -282,9 +282,10 @@ class FolderScenes(Dataset):
                 problems.setdefault("native", []).append(pair.image.name)
                 continue
             if label.shape != (size[1], size[0]):
+                # full paths, each file's role named: label and image often share a file name
                 problems.setdefault("size", []).append(
-                    f"{pair.label.name} is {label.shape[1]}x{label.shape[0]} "
-                    f"but {pair.image.name} is {size[0]}x{size[1]}")
+                    f"label {pair.label} is {label.shape[1]}x{label.shape[0]} "
+                    f"but image {pair.image} is {size[0]}x{size[1]}")
                 continue
             too_small = not self.resize and min(size) < hr
             if too_small:   # still check the values below, so one run reports both

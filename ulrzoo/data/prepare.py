@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from ulrzoo.data.cache import CacheError, CacheWriter
+from ulrzoo.data.cache import CacheError, CacheWriter, check_target
 from ulrzoo.data.labels import LabelValueError, map_labels
 from ulrzoo.data.sources import Source, SourceError, listing
 
@@ -194,6 +194,7 @@ def prepare(dataset: str, src: str | Path, out: str | Path, size: int = 384, spl
     size = int(size)
     split = split or DEFAULT_SPLIT.get(dataset, "paper")
     say = progress or (lambda msg: None)
+    check_target(out, force)   # an --out in the way is refused before the source is opened and checksummed
     source = open_source(dataset, src, labels40=labels40, split_file=split_file, use_depth=depth)
     try:
         say(f"{source!r}")
