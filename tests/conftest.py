@@ -9,7 +9,8 @@ Both functions are session-scoped fixtures, so module-scoped fixtures (a shared 
 (`ulrzoo.plan.PIPELINES`, `ulrzoo.compose.choices("seg")`); import-time helpers live in tests/helpers/.
 
 Markers: `slow` (deselected by default, see pyproject.toml) and `gpu` (skipped here when
-torch.cuda.is_available() is false).
+torch.cuda.is_available() is false). The suite runs on two pytest-xdist workers, a test file per worker
+(`-n 2 --dist loadfile` in pyproject.toml: module-scoped runs stay in one process); `-n 0` runs in one.
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ import pytest
 
 os.environ.setdefault("WANDB_MODE", "disabled")
 os.environ.setdefault("WANDB_SILENT", "true")
+if os.environ.get("PYTEST_XDIST_WORKER"):  # the two pytest-xdist workers share the cores: one thread each
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from ulrzoo.config import compose  # noqa: E402  (after the wandb settings above)
 

@@ -40,7 +40,7 @@ __all__ = [
 ]
 
 INFERENCE_FORMAT = "ulrzoo-inference-1"
-# Constructor arguments of the authors' networks (reference.md section 2), as plain Python types.
+# Constructor arguments of the authors' networks (the authors' ULR2SS inference code), as plain Python types.
 ULR2SS_SR_ARGS: dict[str, Any] = {"num_block": 23, "num_feat": 64, "growth": 32, "scale": 4}
 ULR2SS_SEG_ARGS: dict[str, Any] = {
     "num_classes": 14, "encoder_depth": 101, "output_stride": 16, "multi_grid": [1, 2, 4], "input_norm": "none",

@@ -1,6 +1,7 @@
 """The losses of the paper and of ESRGAN, as pure functions of tensors.
 
-Paper (seed/000, Sec. 3): L_tot = (1 - a) (l1 L_2 + l2 L_fea + l3 L_adv) + a L_ce, with
+The paper (Privacy-Preserving Semantic Segmentation from Ultra-Low-Resolution RGB Inputs, Sec. 3):
+L_tot = (1 - a) (l1 L_2 + l2 L_fea + l3 L_adv) + a L_ce, with
 L_fea = L1 + (1 - cos) between L2-normalised AFE features, L_D = BCE(D(real), 1) + BCE(D(fake), 0)
 and L_adv = BCE(D(fake), 1). ESRGAN pretraining uses pixel L1, VGG perceptual L1 and vanilla GAN.
 

@@ -1,4 +1,4 @@
-# Every setting of the paper (reference.md section 1). Where ulrzoo still departs from the paper or its components
+# Every setting of the paper (its Sec. 4, implementation details). Where ulrzoo still departs from the paper or its components
 # at this scale -- one-phase ESRGAN pretraining with ulrzoo's PatchGAN, zero-initialized SAM adapters, the DFormer
 # variant, the SAM head -- see docs/FIDELITY.md.
 name: paper

@@ -1,4 +1,6 @@
-"""MPICD: mean pairwise inter-class colour distance of a super-resolved image (reference.md Sec. 4 proposal).
+"""MPICD: mean pairwise inter-class colour distance of a super-resolved image.
+
+ulrzoo's definition: the paper gives none (docs/FIDELITY.md).
 
 Per image: the mean RGB colour (in [0, 1]) of the SR output over each GT class region (labelled
 pixels only; classes without pixels are ignored), then the mean Euclidean distance over all pairs

@@ -5,7 +5,8 @@ the whole evaluation set (not per image). A class absent from both GT and predic
 (NaN, skipped by the mean); a class predicted but absent from GT gets IoU 0; Acc skips every class
 absent from GT. This matches torchmetrics' MulticlassJaccardIndex(average="macro") for mIoU, but
 not MulticlassAccuracy(average="macro") for mAcc: that one scores a class predicted but absent from
-the GT as 0 and averages it in (see reference.md Sec. 4), hence the hand-written confusion matrix.
+the GT as 0 and averages it in, where the authors' evaluator skips it (nanmean), hence the hand-written
+confusion matrix.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """DeepLabV3+ with a dilated torchvision ResNet encoder.
 
 Architecture and parameter names follow the authors' (ULR2SS) segmentation network
-exactly (shared reference.md section 2), so their released `seg_state_dict` loads
+exactly (the authors' ULR2SS inference code, github hxy-0818/ULR2SS), so their released `seg_state_dict` loads
 with `load_state_dict` as is:
 
 - `backbone.*`: torchvision ResNet names (conv1, bn1, layer1..layer4; no fc). Output

@@ -1,6 +1,6 @@
 """PatchGAN discriminators: the plain RGB one and the paper's segmentation-aware one (SAD).
 
-SAD (reference.md section 1): the input is concat(image, segmentation), real =
+SAD (the paper, Sec. 3): the input is concat(image, segmentation), real =
 (I_gt, one-hot S_gt), fake = (I_sr, softmax S_pred); spectral norm on every layer.
 The same class with num_classes=0 is the RGB discriminator of ESRGAN/FJL-style recipes.
 """

@@ -2,7 +2,7 @@
 
 `RRDBNet` reproduces the authors' (ULR2SS) generator topology and parameter names
 exactly, so their released `gen_state_dict` loads with `load_state_dict` as is
-(see shared reference.md section 2). `BicubicUpsampler` is the parameter-free "SR"
+(the authors' ULR2SS inference code, github hxy-0818/ULR2SS). `BicubicUpsampler` is the parameter-free "SR"
 of the plain PP pipeline.
 """
 from __future__ import annotations

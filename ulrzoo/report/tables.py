@@ -87,7 +87,7 @@ class TableSpec:
     paper_setting: str = "SUN RGB-D test split (667 images) at paper scale."
 
 
-SPECS = {  # keyed by the paper's table numbers (shared reference.md section 0), in the paper's order
+SPECS = {  # keyed by the paper's table numbers (the order of the paper's table environments), in the paper's order
     "table3": TableSpec("table3", "Table 3: mIoU, mAcc and inference time", ("mIoU", "mAcc", "seconds_per_image"),
                         paper_setting="SUN RGB-D test split; seconds per image on an RTX 4060 laptop GPU."),
     "table4": TableSpec("table4", "Table 4: image and region metrics of the best of each family",

@@ -20,7 +20,7 @@ from ulrzoo.identity import in_identity, override_key
 from ulrzoo.plan import PIPELINES, STAGES
 
 ZOO_FILE = Path(os.environ.get("ULRZOO_ZOO", CONF_DIR.parent / "baselines" / "zoo.yaml"))
-# The paper's table numbers (shared reference.md section 0): 3 main, 4 image/region metrics, 5 MPICD,
+# The paper's table numbers (the order of the paper's table environments): 3 main, 4 image/region metrics, 5 MPICD,
 # 6 zero-shot, 8 privacy/resolution trade-off, 11 alpha ablation; `ours`: entries the paper does not have.
 TABLES = ("table3", "table4", "table5", "table6", "table8", "table11", "ours")
 # The keys before they followed the paper's numbering -> the same table's key now (named in error messages).

@@ -1,6 +1,6 @@
 """SUN RGB-D on disk: the official release, the DFormer layout and the 37/13-class PNG sets.
 
-:func:`open_sunrgbd` detects which of these ``src`` holds (reference.md §3):
+:func:`open_sunrgbd` detects which of these ``src`` holds (the official release and the common prepared layouts):
 
 1. ``official``: ``SUNRGBD/`` (one folder per frame: ``image/*.jpg``, ``depth/``, ``depth_bfx/``)
    + ``SUNRGBDtoolbox/Metadata/SUNRGBDMeta.mat`` (frame folders and file names)
