@@ -347,9 +347,11 @@ def outcome(root: Path) -> tuple[dict, dict, dict]:
 @pytest.mark.slow
 def test_sigkill_at_a_random_step_then_rerun_ends_like_an_uninterrupted_run(tmp_path):
     run_to_end(tmp_path / "ref")
-    kill_after = random.Random().randint(1, 16)  # of 18 steps (3 epochs x 6); last.ckpt every 2 and per epoch
+    # of 18 steps (3 epochs x 6); last.ckpt every 2 steps and per epoch. Lightning runs checkpoint callbacks
+    # last, so the marker of step k is written before step k's save: from step 3 on, step 2's save is on disk
+    kill_after = random.Random().randint(3, 16)
     out = run_killed(tmp_path / "killed", kill_after)
-    assert "resuming an interrupted training" in out, out
+    assert "resuming an interrupted training" in out, (f"killed after step {kill_after}", out)
     ref, killed = outcome(tmp_path / "ref"), outcome(tmp_path / "killed")
     why = f"killed after step {kill_after}"
     for key in ("mIoU", "mAcc", "pixel_acc"):
