@@ -231,3 +231,37 @@ entries:
     overrides: [+pipeline=ours, +seg=sam]
     tables: [ours]
     paper: {}
+
+  # --- Not in the paper: Table 3's SAM rows with SAM's own mask decoder as the head ------------------
+  # (seg.head=sam_decoder, Medical SAM Adapter's head; the rows above use ulrzoo's conv head, the default:
+  # docs/BACKBONES.md). Same pipelines and settings as the row named in each label, only the head differs.
+  - name: pp384-sam-dec
+    label: PP-384 SAM, SAM decoder head (ulrzoo)
+    overrides: [+pipeline=hr_seg, +seg=sam, seg.head=sam_decoder]
+    tables: [ours]
+    paper: {}
+  - name: pp-sam-dec
+    label: PP SAM, SAM decoder head (ulrzoo)
+    overrides: [+pipeline=pp, +seg=sam, seg.head=sam_decoder]
+    tables: [ours]
+    paper: {}
+  - name: srpp-sam-dec
+    label: SR+PP SAM, SAM decoder head (ulrzoo)
+    overrides: [+pipeline=sr_pp, +seg=sam, seg.head=sam_decoder]
+    tables: [ours]
+    paper: {}
+  - name: mmtsr-sam-dec
+    label: MMT-SR SAM, SAM decoder head (ulrzoo)
+    overrides: [+pipeline=mmt_sr, +seg=sam, seg.head=sam_decoder]
+    tables: [ours]
+    paper: {}
+  - name: mmtseg-sam-dec
+    label: MMT-Seg SAM, SAM decoder head (ulrzoo)
+    overrides: [+pipeline=mmt_seg, +seg=sam, seg.head=sam_decoder]
+    tables: [ours]
+    paper: {}
+  - name: fjl-sam-dec
+    label: FJL SAM, SAM decoder head (ulrzoo)
+    overrides: [+pipeline=fjl, +seg=sam, seg.head=sam_decoder]
+    tables: [ours]
+    paper: {}

@@ -12,9 +12,11 @@ from __future__ import annotations
 
 import argparse
 import os
+import platform
 import statistics
 import time
 import warnings
+from pathlib import Path
 
 import lightning as L
 import torch
@@ -24,8 +26,10 @@ from ulrzoo import losses
 from ulrzoo.config import compose
 from ulrzoo.data.degrade import resize
 from ulrzoo.inference import upsample_input
+from ulrzoo.metrics.efficiency import flops_per_image
 from ulrzoo.models.disc import Discriminator
 from ulrzoo.run import build, build_module
+from ulrzoo.zoo.registry import get_entry
 
 
 class _Repeat(Dataset):
@@ -162,6 +166,69 @@ def backbones(segs: tuple[str, ...] = BACKBONES, warmup: int = 1, repeats: int =
     return rows
 
 
+# The SAM configurations the paper may have timed (it names none): variant x the encoder's internal size.
+SAM_TIMINGS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("vit_b @384", ()),
+    ("vit_b @384 sam_decoder", ("seg.head=sam_decoder",)),
+    ("vit_l @384", ("scale.vit.variant=vit_l",)),
+    ("vit_h @384", ("scale.vit.variant=vit_h",)),
+    ("vit_b @1024", ("seg.img_size=1024",)),
+)
+
+
+def cpu_description() -> str:
+    """The CPU model and the vector / matrix extensions that decide bf16 and int8 speed (Linux /proc/cpuinfo)."""
+    try:
+        info = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return platform.processor() or "unknown CPU"
+    fields = dict(line.split(":", 1) for line in info.splitlines() if ":" in line)
+    model = next((v.strip() for k, v in fields.items() if k.strip() == "model name"), platform.processor())
+    flags = set(next((v for k, v in fields.items() if k.strip() == "flags"), "").split())
+    wanted = ("avx2", "avx512f", "avx512_bf16", "avx512_vnni", "amx_bf16", "amx_int8")
+    return f"{model} ({' '.join(f for f in wanted if f in flags) or 'no AVX2'})"
+
+
+def sam_ratios(rounds: int = 3) -> list[dict]:
+    """SAM configurations against DeepLabV3+ at the paper scale: parameters, GFLOP and the CPU forward time
+    of one 384x384 image (batch 1, eval, no_grad, random weights), each the median of `rounds` calls after a
+    warm-up. The models take turns in every round, so load from other processes falls on all of them alike
+    and the time ratios stay comparable."""
+    x = torch.rand(1, 3, 384, 384, generator=torch.Generator().manual_seed(0))
+    models = {}
+    for name, overrides in (("deeplab @384", ("+seg=deeplab",)),
+                            *((n, ("+seg=sam", *o)) for n, o in SAM_TIMINGS)):
+        torch.manual_seed(0)
+        cfg = compose(["+pipeline=fjl", *overrides, "scale=paper", "weights.allow_random=true"])
+        models[name] = build(cfg.seg).eval()
+    times: dict[str, list[float]] = {name: [] for name in models}
+    with torch.no_grad():
+        for name, model in models.items():
+            model(x)   # warm-up
+        for _ in range(rounds):
+            for name, model in models.items():
+                t = time.perf_counter()
+                model(x)
+                times[name].append(time.perf_counter() - t)
+    base = statistics.median(times["deeplab @384"])
+    base_flops = flops_per_image(models["deeplab @384"], x)
+    rows = []
+    for name, model in models.items():
+        flops = flops_per_image(model, x)
+        ms = statistics.median(times[name])
+        rows.append({"seg": name, "params_m": sum(p.numel() for p in model.parameters()) / 1e6,
+                     "trainable_m": sum(p.numel() for p in model.parameters() if p.requires_grad) / 1e6,
+                     "gflop": flops / 1e9, "forward_ms": 1000 * ms, "time_ratio": ms / base,
+                     "flop_ratio": flops / base_flops})
+    return rows
+
+
+def paper_sam_ratio() -> float:
+    """The paper's Table 3 time of PP-384 SAM over PP-384 DeepLab (RTX 4060 laptop GPU)."""
+    t = {n: get_entry(n).paper["table3"]["seconds_per_image"] for n in ("pp384-sam", "pp384-deep")}
+    return t["pp384-sam"] / t["pp384-deep"]
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scales", default="quick,paper")
@@ -171,9 +238,21 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--paper-batch", type=int, default=2, help="batch at paper scale (the paper trains at 16)")
     ap.add_argument("--backbones", action="store_true",
                     help="instead: each segmentation backbone at paper scale (params, CPU forward at 384x384)")
+    ap.add_argument("--sam-ratios", action="store_true",
+                    help="instead: SAM vit_b/l/h at 384 and vit_b at 1024 internally against DeepLab (time, FLOPs)")
+    ap.add_argument("--rounds", type=int, default=3, help="timed calls per model with --sam-ratios")
     args = ap.parse_args(argv)
     warnings.filterwarnings("ignore")
-    print(f"ulrzoo bench · torch {torch.__version__} · {torch.get_num_threads()} threads · {os.cpu_count()} cores · CPU")
+    print(f"ulrzoo bench · torch {torch.__version__} · {torch.get_num_threads()} threads · {os.cpu_count()} cores · "
+          f"{cpu_description()}")
+    if args.sam_ratios:
+        print(f"{'seg (paper scale, 384 input)':<28}{'params M':>10}{'trainable M':>13}{'GFLOP':>9}"
+              f"{'forward ms':>12}{'time / DeepLab':>16}{'FLOP / DeepLab':>16}")
+        for r in sam_ratios(args.rounds):
+            print(f"{r['seg']:<28}{r['params_m']:>10.2f}{r['trainable_m']:>13.2f}{r['gflop']:>9.1f}"
+                  f"{r['forward_ms']:>12.1f}{r['time_ratio']:>16.2f}{r['flop_ratio']:>16.2f}", flush=True)
+        print(f"paper (Table 3, RTX 4060 laptop GPU): PP-384 SAM / PP-384 DeepLab = {paper_sam_ratio():.2f}")
+        return
     if args.backbones:
         print(f"{'seg':<9}{'scale':<7}{'HR':>5}{'params M':>10}{'trainable M':>13}{'forward ms (b1, eval)':>23}")
         for r in backbones():

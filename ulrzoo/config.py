@@ -111,6 +111,10 @@ VALUE_RULES: tuple[tuple[str, Rule], ...] = (
     ("seg.output_stride", Rule(lambda v: v in (8, 16) and _is_int(v), "8 or 16")),
     ("seg.drop_path_rate", number(0.0, 1.0, high_open=True)), ("seg.bn_eps", number(0.0, low_open=True)),
     ("seg.stage_norms", BOOLEAN),
+    ("seg.head", Rule(lambda v: v in ("conv", "sam_decoder", "ham", "mlp"),   # each backbone refuses the other's
+                      "conv or sam_decoder (seg=sam), ham or mlp (seg=dformer)")),
+    ("seg.adapter_init", Rule(lambda v: v in ("zero", "official"), "zero or official (seg=sam)")),
+    ("seg.img_size", integer(16)),
     ("trainer.devices", DEVICES), ("trainer.log_every_n_steps", integer(1)),
     ("trainer.num_sanity_val_steps", integer(-1)), ("trainer.deterministic", Rule(
         lambda v: isinstance(v, bool) or v == "warn", "true, false or warn")),

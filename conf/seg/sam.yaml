@@ -1,9 +1,12 @@
 # SAM ViT image encoder built for the run's image size, with Medical-SAM-Adapter adapters and a semantic head.
-# Only the adapters and the head train.
+# Only the adapters and the head train (docs/BACKBONES.md: parameter counts of both heads, time ratios).
 name: sam
 rgb_only: true
 _target_: ulrzoo.models.sam_adapter.SamAdapterSeg
 num_classes: ${num_classes}
+# img_size: the encoder's internal size; inputs are resized to it and the logits back. The paper's SAM rows take
+#   10.95x PP-Deep's time; vit_b at 384 costs 1.25x DeepLab's FLOPs, vit_b at 1024 (SAM's native grid,
+#   `seg.img_size=1024`) 10.4x, vit_h at 384 9.1x: 1024 fits the paper's timing best (docs/BACKBONES.md).
 img_size: ${scale.hr}
 variant: ${scale.vit.variant}
 embed_dim: ${scale.vit.embed_dim}
@@ -13,3 +16,10 @@ global_attn_indexes: ${scale.vit.global_attn_indexes}
 window_size: ${scale.vit.window_size}
 checkpoint: ${ulrzoo_weight:${scale.vit.pretrained}}   # sam_vit_b_01ec64.pth ...; null key = random by design
 allow_random: ${weights.allow_random}
+# head: conv = ulrzoo's light conv head (0.17 M, random init; the default: the paper only says it equips SAM with
+#   "a semantic segmentation head", and every SAM result so far used it); sam_decoder = SAM's pretrained two-way
+#   mask decoder with one mask token per class and an empty prompt (Medical SAM Adapter's head; 5.3 M).
+head: conv
+# adapter_init: zero = the adapters' up layers start at 0, so training starts from pretrained SAM (a deviation);
+#   official = nn.Linear's default init for both layers, as Medical SAM Adapter.
+adapter_init: zero

@@ -18,18 +18,21 @@ from ulrzoo.config import compose
 from ulrzoo.run import build, build_module
 
 NUM_CLASSES = 14
-SEGS = tuple(choices("seg"))  # every backbone in conf/seg/
+# Every backbone in conf/seg/, plus the variants a seg config's own switch makes: name -> overrides.
+VARIANTS = {**{seg: [f"+seg={seg}"] for seg in choices("seg")},
+            "sam_decoder": ["+seg=sam", "seg.head=sam_decoder"]}
+SEGS = tuple(VARIANTS)
 PIPELINES_ALL = ("pp", "sr_pp", "mmt_sr", "mmt_seg", "fjl", "ours", "hr_seg")
 FROZEN_SEG_PIPELINES = {"pp", "sr_pp", "mmt_sr"}  # their `train` list has no "seg"
 # Parameters a backbone creates but never uses in its forward (so they get no gradient):
 # (DFormer no longer creates the unused norm0..norm3 by default: stage_norms=False, the current official code.)
-UNUSED_PARAMS = {"deeplab": set(), "sam": set(), "dformer": set()}
+UNUSED_PARAMS = {"deeplab": set(), "sam": set(), "sam_decoder": set(), "dformer": set()}
 
 
 def build_seg(seg: str, scale: str = "quick", seed: int = 0) -> nn.Module:
     """The backbone as the pipelines build it: quick scale (64 px) or paper scale (384 px)."""
     torch.manual_seed(seed)
-    cfg = compose(["+pipeline=fjl", f"+seg={seg}", f"scale={scale}"])
+    cfg = compose(["+pipeline=fjl", *VARIANTS[seg], f"scale={scale}"])
     assert int(cfg.scale.hr) == (64 if scale == "quick" else 384)
     return build(cfg.seg)
 
@@ -110,7 +113,7 @@ def test_batchnorm_statistics_update_in_train_only(seg):
     model = build_seg(seg)
     x = torch.rand(2, 3, 64, 64, generator=torch.Generator().manual_seed(3))
     norms = batchnorms(model)
-    if seg == "sam":  # a ViT with LayerNorms: there are no running statistics at all
+    if seg.startswith("sam"):  # a ViT with LayerNorms: there are no running statistics at all
         assert norms == {}
     else:
         assert norms, f"{seg} should contain BatchNorm layers"
@@ -153,9 +156,10 @@ def test_state_dict_round_trip(seg, tmp_path):
 @pytest.mark.parametrize("seg", SEGS)
 @pytest.mark.parametrize("pipeline", PIPELINES_ALL)
 def test_trainable_segmenter_parameters_per_pipeline(pipeline, seg, tmp_path, tiny_cfg):
-    cfg, _ = tiny_cfg(pipeline, seg, tmp_path)
+    base, extra = VARIANTS[seg][0].removeprefix("+seg="), VARIANTS[seg][1:]
+    cfg, _ = tiny_cfg(pipeline, base, tmp_path, *extra)
     no_stage = [f"pipeline.{part}_from=init" for part in ("sr", "seg") if cfg.pipeline[f"{part}_from"] == "stage"]
-    cfg, _ = tiny_cfg(pipeline, seg, tmp_path, *no_stage)
+    cfg, _ = tiny_cfg(pipeline, base, tmp_path, *extra, *no_stage)
     module = build_module(cfg, stages={})
 
     named = dict(module.seg.named_parameters())
@@ -164,7 +168,7 @@ def test_trainable_segmenter_parameters_per_pipeline(pipeline, seg, tmp_path, ti
     requires_grad = sum(p.numel() for p in named.values() if p.requires_grad)
     if pipeline in FROZEN_SEG_PIPELINES:
         expected = 0
-    elif seg == "sam":
+    elif seg.startswith("sam"):
         expected = sum(p.numel() for n, p in named.items() if is_sam_trainable_name(n))
         assert 0 < expected < sum(p.numel() for p in named.values())
     else:
@@ -240,6 +244,20 @@ def test_sam_paper_parameter_count():
     assert numel(model) == encoder + adapters_expected + head_expected
     trainable = sum(p.numel() for p in model.parameters() if p.requires_grad)
     assert trainable == adapters_expected + head_expected
+
+
+def test_sam_decoder_head_paper_parameter_count():
+    from segment_anything import build_sam_vit_b
+
+    model = build_seg("sam_decoder", scale="paper")
+    official = build_sam_vit_b(checkpoint=None).mask_decoder   # segment_anything's own decoder (4 mask tokens)
+    per_token = numel(official.output_hypernetworks_mlps[0]) + official.mask_tokens.weight.shape[1]
+    shared = numel(official) - numel(official.iou_prediction_head) - 4 * per_token  # transformer, upscaling, IoU token
+    no_mask_embed = 256
+    assert numel(model.head) == shared + NUM_CLASSES * per_token + no_mask_embed
+    assert all(p.requires_grad for p in model.head.parameters())
+    encoder_and_adapters = numel(build_seg("sam", scale="paper")) - numel(build_seg("sam", scale="paper").head)
+    assert numel(model) == encoder_and_adapters + numel(model.head)
 
 
 def test_dformer_paper_parameter_count():

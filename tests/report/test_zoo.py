@@ -72,11 +72,13 @@ def _paper_rows() -> list[tuple[str, str, str, float, float, float]]:
 
 def test_zoo_file_validates_and_every_entry_composes():
     zoo = load_zoo()
-    assert len(zoo) == 28 and len(set(e.identity for e in zoo.values())) == 28
+    assert len(zoo) == 34 and len(set(e.identity for e in zoo.values())) == 34
     for entry in zoo.values():
         cfg = compose([*entry.overrides, f"zoo={entry.name}"])
         validate(cfg)
         assert (cfg.pipeline.name, cfg.seg.name, cfg.zoo) == (entry.pipeline, entry.seg, entry.name)
+        if entry.seg == "sam":  # the SAM rows exist with both heads: `-dec` is SAM's mask decoder
+            assert cfg.seg.head == ("sam_decoder" if entry.name.endswith("-dec") else "conv")
 
 
 def test_table3_has_the_papers_21_rows_in_order():

@@ -6,10 +6,17 @@ The encoder is ``segment_anything``'s ``ImageEncoderViT`` built for the working 
 * a "space" adapter on the attention output, with its own skip:   a = attn(norm1(x)); x = x + (a + A(a))
 * an MLP adapter parallel to the block MLP, scaled:               n = norm2(x);   x = x + mlp(n) + s * B(n)
 
-Only the adapters and the head train; the original encoder weights stay frozen. The adapters'
-last layers start at zero, so at initialisation the adapted encoder computes exactly the
-pretrained one. The head upsamples the 256-channel neck output (stride 16) twice (x2, x2) to
-stride 4, predicts ``num_classes`` logits and resizes them bilinearly to the input size.
+Only the adapters and the head train; the original encoder weights stay frozen. By default
+(``adapter_init="zero"``, a deviation from Medical SAM Adapter, which keeps PyTorch's default Linear
+init) the adapters' last layers start at zero, so at initialisation the adapted encoder computes
+exactly the pretrained one; ``adapter_init="official"`` is Medical SAM Adapter's start.
+
+Two heads (``head``), both from the 256-channel neck output at stride 16 to logits at stride 4,
+resized bilinearly to the input size:
+* ``conv``: ulrzoo's light head, two (ConvTranspose x2, LayerNorm2d, GELU) stages and a 1x1 conv,
+  randomly initialised;
+* ``sam_decoder``: SAM's own two-way mask decoder with one mask token per class and no user prompt
+  (``ulrzoo.models.sam_decoder``), loaded from the same official checkpoint, as Medical SAM Adapter trains it.
 
 An official SAM checkpoint (``sam_vit_b_01ec64.pth`` ...) holds an encoder for 1024x1024
 inputs; on load its absolute position embedding is resized bicubically to the working grid and
@@ -29,8 +36,11 @@ from segment_anything.modeling.image_encoder import Block, ImageEncoderViT, wind
 from torch import nn
 
 from ulrzoo.models.pretrained import load_state_dict_file, resolve_weights_file
+from ulrzoo.models.sam_decoder import SamDecoderHead, decoder_state_from_sam
 
 __all__ = [
+    "ADAPTER_INITS",
+    "HEADS",
     "SAM_VARIANTS",
     "Adapter",
     "AdaptedBlock",
@@ -47,6 +57,9 @@ SAM_VARIANTS: dict[str, tuple[int, int, int, tuple[int, ...]]] = {
     "vit_h": (1280, 32, 16, (7, 15, 23, 31)),
 }
 
+HEADS = ("conv", "sam_decoder")
+ADAPTER_INITS = ("zero", "official")   # zero: start as pretrained SAM (ulrzoo); official: nn.Linear's default (MSA)
+
 SAM_PIXEL_MEAN = (123.675, 116.28, 103.53)  # on 0..255
 SAM_PIXEL_STD = (58.395, 57.12, 57.375)
 
@@ -60,18 +73,20 @@ _CHECKPOINT_HELP = (
 class Adapter(nn.Module):
     """Bottleneck adapter ``up(GELU(down(x)))``, plus ``x`` when ``skip`` is set.
 
-    ``up`` starts at zero so that a freshly added adapter changes nothing.
+    With ``zero_init`` ``up`` starts at zero, so that a freshly added adapter changes nothing; without it
+    both layers keep nn.Linear's default init, as Medical SAM Adapter's adapters do.
     """
 
-    def __init__(self, dim: int, ratio: float = 0.25, skip: bool = True) -> None:
+    def __init__(self, dim: int, ratio: float = 0.25, skip: bool = True, zero_init: bool = True) -> None:
         super().__init__()
         hidden = max(1, int(round(dim * ratio)))
         self.skip = skip
         self.down = nn.Linear(dim, hidden)
         self.act = nn.GELU()
         self.up = nn.Linear(hidden, dim)
-        nn.init.zeros_(self.up.weight)
-        nn.init.zeros_(self.up.bias)
+        if zero_init:
+            nn.init.zeros_(self.up.weight)
+            nn.init.zeros_(self.up.bias)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         out = self.up(self.act(self.down(x)))
@@ -86,7 +101,8 @@ class AdaptedBlock(nn.Module):
     the new parameters live under ``space_adapter.*`` and ``mlp_adapter.*``.
     """
 
-    def __init__(self, block: Block, adapter_ratio: float = 0.25, mlp_adapter_scale: float = 0.5) -> None:
+    def __init__(self, block: Block, adapter_ratio: float = 0.25, mlp_adapter_scale: float = 0.5,
+                 zero_init: bool = True) -> None:
         super().__init__()
         self.norm1 = block.norm1
         self.attn = block.attn
@@ -94,8 +110,8 @@ class AdaptedBlock(nn.Module):
         self.mlp = block.mlp
         self.window_size = block.window_size
         dim = block.norm1.normalized_shape[0]
-        self.space_adapter = Adapter(dim, adapter_ratio, skip=True)
-        self.mlp_adapter = Adapter(dim, adapter_ratio, skip=False)
+        self.space_adapter = Adapter(dim, adapter_ratio, skip=True, zero_init=zero_init)
+        self.mlp_adapter = Adapter(dim, adapter_ratio, skip=False, zero_init=zero_init)
         self.mlp_adapter_scale = mlp_adapter_scale
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -162,9 +178,10 @@ class SamAdapterSeg(nn.Module):
 
     Args:
         num_classes: output classes.
-        img_size: side of the square image the encoder is built for (multiple of ``patch_size``).
-            Inputs of another size are resized bilinearly to ``img_size`` (a non-square input is
-            stretched) and the logits resized back to the input's size.
+        img_size: side of the square image the encoder is built for (multiple of ``patch_size``): the
+            encoder's internal size. Inputs of another size are resized bilinearly to ``img_size`` (a
+            non-square input is stretched) and the logits resized back to the input's size; 1024 runs
+            SAM at its native resolution on a 384 image.
         variant: ``vit_b`` | ``vit_l`` | ``vit_h`` (SAM's sizes and global-attention blocks).
         embed_dim, depth, num_heads, global_attn_indexes: override the variant's values (tiny models).
         window_size: windowed-attention size of the non-global blocks (SAM: 14).
@@ -175,7 +192,9 @@ class SamAdapterSeg(nn.Module):
             instead of raising ``FileNotFoundError``.
         adapter_ratio: adapter bottleneck width as a fraction of ``embed_dim`` (0.25).
         mlp_adapter_scale: scale of the MLP adapter's output (0.5).
-        head_channels: width of the head's last upsampling stage (the first has twice this).
+        head_channels: width of the conv head's last upsampling stage (the first has twice this).
+        head: ``conv`` (ulrzoo's light head) or ``sam_decoder`` (SAM's mask decoder, loaded from ``checkpoint``).
+        adapter_init: ``zero`` (the adapted encoder starts as SAM) or ``official`` (Medical SAM Adapter).
     """
 
     def __init__(
@@ -194,6 +213,8 @@ class SamAdapterSeg(nn.Module):
         adapter_ratio: float = 0.25,
         mlp_adapter_scale: float = 0.5,
         head_channels: int = 64,
+        head: str = "conv",
+        adapter_init: str = "zero",
     ) -> None:
         super().__init__()
         if variant not in SAM_VARIANTS:
@@ -203,6 +224,11 @@ class SamAdapterSeg(nn.Module):
         depth = base_depth if depth is None else int(depth)
         num_heads = base_heads if num_heads is None else int(num_heads)
         global_attn_indexes = tuple(int(i) for i in (base_global if global_attn_indexes is None else global_attn_indexes))
+        if head not in HEADS:
+            raise ValueError(f"SamAdapterSeg: unknown head '{head}' (seg.head); choose one of {', '.join(HEADS)}.")
+        if adapter_init not in ADAPTER_INITS:
+            raise ValueError(f"SamAdapterSeg: unknown adapter_init '{adapter_init}' (seg.adapter_init); choose one "
+                             f"of {', '.join(ADAPTER_INITS)}.")
         if num_classes < 1:
             raise ValueError(f"SamAdapterSeg: num_classes must be >= 1, got {num_classes}.")
         if img_size <= 0 or img_size % patch_size:
@@ -217,6 +243,7 @@ class SamAdapterSeg(nn.Module):
         self.img_size = img_size
         self.patch_size = patch_size
         self.global_attn_indexes = global_attn_indexes
+        self.head_kind = head
 
         # Same settings as segment_anything's _build_sam, but for img_size.
         self.encoder = ImageEncoderViT(
@@ -234,9 +261,10 @@ class SamAdapterSeg(nn.Module):
             global_attn_indexes=global_attn_indexes,
         )
         self.encoder.blocks = nn.ModuleList(
-            AdaptedBlock(block, adapter_ratio, mlp_adapter_scale) for block in self.encoder.blocks
+            AdaptedBlock(block, adapter_ratio, mlp_adapter_scale, zero_init=adapter_init == "zero")
+            for block in self.encoder.blocks
         )
-        self.head = SemanticHead(256, num_classes, head_channels)
+        self.head = SemanticHead(256, num_classes, head_channels) if head == "conv" else SamDecoderHead(num_classes)
         self.register_buffer("pixel_mean", torch.tensor(SAM_PIXEL_MEAN).view(1, 3, 1, 1) / 255.0, persistent=False)
         self.register_buffer("pixel_std", torch.tensor(SAM_PIXEL_STD).view(1, 3, 1, 1) / 255.0, persistent=False)
 
@@ -269,11 +297,12 @@ class SamAdapterSeg(nn.Module):
 
     # ------------------------------------------------------------------ checkpoint
     def load_sam_checkpoint(self, path: str | os.PathLike) -> None:
-        """Load the ``image_encoder.*`` part of an official SAM checkpoint into the encoder.
+        """Load the ``image_encoder.*`` part of an official SAM checkpoint into the encoder, and with the
+        ``sam_decoder`` head its ``mask_decoder.*`` / ``prompt_encoder.*`` part into the head (strictly).
 
         The position embedding and every relative-position table whose length differs (the global
         blocks', when img_size is not 1024) are resized; every other encoder key must match exactly.
-        Adapters keep their (identity) initialisation.
+        Adapters keep their initialisation.
         """
         owner = type(self).__name__
         state = load_state_dict_file(path, owner=owner)
@@ -310,6 +339,18 @@ class SamAdapterSeg(nn.Module):
         leftover = [k for k in result.missing_keys if not self._is_adapter_name("." + k)]
         if leftover or result.unexpected_keys:  # cannot happen after the checks above; guard anyway
             raise KeyError(f"{owner}: incomplete load: missing {leftover[:5]}, unexpected {result.unexpected_keys[:5]}")
+        if self.head_kind == "sam_decoder":
+            self._load_decoder(state, f"{owner} (seg.head=sam_decoder): SAM checkpoint '{path}'")
+
+    def _load_decoder(self, state: dict[str, torch.Tensor], where: str) -> None:
+        decoder = decoder_state_from_sam(state, self.num_classes, where)
+        want = self.head.state_dict()
+        missing = sorted(set(want) - set(decoder))
+        wrong = [f"{k} {tuple(decoder[k].shape)} (needs {tuple(v.shape)})" for k, v in want.items()
+                 if k in decoder and decoder[k].shape != v.shape]
+        if missing or wrong:
+            raise KeyError(f"{where} does not fit SAM's mask decoder: missing {missing[:5]}, wrong shapes {wrong[:5]}.")
+        self.head.load_state_dict(decoder, strict=True)
 
     # ------------------------------------------------------------------ forward
     def normalize(self, x: torch.Tensor) -> torch.Tensor:
