@@ -14,17 +14,25 @@ import argparse
 import os
 import platform
 import statistics
+import tempfile
 import time
 import warnings
 from pathlib import Path
 
 import lightning as L
+import numpy as np
 import torch
+from hydra.utils import instantiate
 from torch.utils.data import DataLoader, Dataset
 
 from ulrzoo import losses
+from ulrzoo.checkpoint import load_checkpoint
 from ulrzoo.config import compose
 from ulrzoo.data.degrade import resize
+from ulrzoo.deploy.formats import FORMATS, EagerRunner, export_file, load_runner
+from ulrzoo.deploy.frame_model import FrameModel, frame_model
+from ulrzoo.deploy.parity import compare, load_split, run_batches
+from ulrzoo.deploy.precision import quantize_int8
 from ulrzoo.inference import upsample_input
 from ulrzoo.metrics.efficiency import flops_per_image
 from ulrzoo.models.disc import Discriminator
@@ -229,6 +237,73 @@ def paper_sam_ratio() -> float:
     return t["pp384-sam"] / t["pp384-deep"]
 
 
+DEPLOY_BACKENDS = (("eager", "fp32"), ("eager", "bf16"), ("torchscript", "fp32"), ("pt2", "fp32"), ("onnx", "fp32"),
+                   ("onnx", "int8"))
+
+
+def _frames(cfg, split: str, n: int) -> np.ndarray:
+    """n uint8 ULR frames (n, h, w, 3) of the config's data split, as its degradation makes them."""
+    dataset = instantiate(cfg.data).whole_split_dataloader(split).dataset
+    return np.stack([(dataset[i]["lr"].clamp(0, 1) * 255).round().to(torch.uint8).permute(1, 2, 0).numpy()
+                     for i in range(n)])
+
+
+def deploy(scale: str, repeats: int, warmup: int, threads: int, ckpt: str | None = None,
+           calibration: int = 8) -> list[dict]:
+    """Every backend x precision of one model at batch 1: ms/frame (median of `repeats` after `warmup`, the
+    backends taking turns), frames/s, GFLOP/frame, the ratio to eager fp32; with `ckpt` (a trained model of
+    this scale) also the label agreement with eager fp32 and the mIoU change on its test split.
+
+    Without `ckpt` the model is Ours with DeepLab at `scale` with random weights (the paper scale is the
+    authors' architecture: 23-block RRDB on the 96x96 bicubic copy, DeepLabV3+ ResNet-101 at 384)."""
+    torch.set_num_threads(threads)
+    if ckpt:
+        loaded = load_checkpoint(ckpt)
+        model, split = frame_model(loaded, ("labels", "logits")), load_split(loaded, "test")
+        calib = load_split(loaded, "train", limit=calibration).frames
+    else:
+        torch.manual_seed(0)
+        cfg = compose(["+pipeline=ours", "+seg=deeplab", f"scale={scale}", "pipeline.sr_from=init",
+                       "pipeline.seg_from=init", "weights.allow_random=true", "data.splits.train=16",
+                       "data.splits.test=4"])
+        module = build_module(cfg, stages={})
+        model = FrameModel(module.model.eval(), int(cfg.degrade.lr_size), ("labels", "logits"))
+        split, calib = None, _frames(cfg, "train", calibration)
+    frame = calib[:1]
+    runners = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for backend, precision in DEPLOY_BACKENDS:
+            path = Path(tmp) / f"model-{precision}{FORMATS.get(backend, '')}"
+            if backend == "eager":
+                runners[backend, precision] = EagerRunner(model, torch.bfloat16 if precision == "bf16" else None)
+            elif precision == "int8":
+                runners[backend, precision] = load_runner(
+                    quantize_int8(Path(tmp) / "model-fp32.onnx", path, calib), threads)
+            else:
+                runners[backend, precision] = load_runner(export_file(model, backend, path), threads)
+        times: dict[tuple[str, str], list[float]] = {k: [] for k in runners}
+        for runner in runners.values():
+            for _ in range(warmup):
+                runner(frame)
+        for _ in range(repeats):
+            for key, runner in runners.items():
+                t = time.perf_counter()
+                runner(frame)
+                times[key].append(time.perf_counter() - t)
+        gflop = flops_per_image(model, torch.from_numpy(frame)) / 1e9
+        reference = run_batches(runners["eager", "fp32"], split.frames) if split is not None else None
+        base = statistics.median(times["eager", "fp32"])
+        rows = []
+        for (backend, precision), runner in runners.items():
+            ms = 1000 * statistics.median(times[backend, precision])
+            row = {"scale": scale, "backend": backend, "precision": precision, "threads": threads,
+                   "ms": ms, "fps": 1000 / ms, "gflop": gflop, "speedup": 1000 * base / ms}
+            if reference is not None:
+                row |= compare(reference, run_batches(runner, split.frames), split.labels)
+            rows.append(row)
+    return rows
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scales", default="quick,paper")
@@ -241,10 +316,29 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--sam-ratios", action="store_true",
                     help="instead: SAM vit_b/l/h at 384 and vit_b at 1024 internally against DeepLab (time, FLOPs)")
     ap.add_argument("--rounds", type=int, default=3, help="timed calls per model with --sam-ratios")
+    ap.add_argument("--deploy", action="store_true",
+                    help="instead: every backend x precision at batch 1 (ms/frame, frames/s, GFLOP, ratio to eager)")
+    ap.add_argument("--threads", type=int, default=torch.get_num_threads(), help="intra-op threads (--deploy)")
+    ap.add_argument("--ckpt", default=None,
+                    help="--deploy: a trained quick model; adds label agreement and mIoU change on its test split")
+    ap.add_argument("--repeats", type=int, default=None, help="--deploy: timed frames (default: 20 quick, 3 paper)")
     args = ap.parse_args(argv)
     warnings.filterwarnings("ignore")
     print(f"ulrzoo bench · torch {torch.__version__} · {torch.get_num_threads()} threads · {os.cpu_count()} cores · "
           f"{cpu_description()}")
+    if args.deploy:
+        print(f"{'scale':<7}{'backend':<13}{'precision':<11}{'threads':>8}{'ms/frame':>10}{'frames/s':>10}"
+              f"{'GFLOP':>8}{'vs eager fp32':>15}{'labels = fp32':>15}{'mIoU change':>13}")
+        for scale in args.scales.split(","):
+            quick = scale == "quick"
+            rows = deploy(scale, args.repeats or (20 if quick else 3), 3 if quick else 1, args.threads,
+                          args.ckpt if quick else None)
+            for r in rows:
+                agree = f"{100 * r['label_agreement']:.2f}%" if "label_agreement" in r else "-"
+                change = f"{r['mIoU_change_points']:+.2f} pt" if "mIoU_change_points" in r else "-"
+                print(f"{r['scale']:<7}{r['backend']:<13}{r['precision']:<11}{r['threads']:>8}{r['ms']:>10.1f}"
+                      f"{r['fps']:>10.2f}{r['gflop']:>8.1f}{r['speedup']:>14.2f}x{agree:>15}{change:>13}", flush=True)
+        return
     if args.sam_ratios:
         print(f"{'seg (paper scale, 384 input)':<28}{'params M':>10}{'trainable M':>13}{'GFLOP':>9}"
               f"{'forward ms':>12}{'time / DeepLab':>16}{'FLOP / DeepLab':>16}")

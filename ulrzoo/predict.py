@@ -2,6 +2,7 @@
 
     python -m ulrzoo.predict ckpt=PATH input=IMG|DIR|VIDEO out=DIR [depth=IMG|DIR] [save_sr=true]
                              [save_logits=true] [save_lr=true] [device=auto|cpu|cuda]
+                             [backend=eager|onnx|torchscript|pt2] [precision=fp32|bf16|int8] [threads=N]
 
 `ckpt` is a finished run's folder or its `weights.pt` (any pipeline x backbone ulrzoo trained), or the
 authors' checkpoint converted by `python -m ulrzoo.convert ulr2ss`. Per image (or video frame
@@ -27,7 +28,10 @@ and is never written or logged. The only images written are that ULR image (opti
 reconstruction (which the networks compute from the 16x16 image alone) and the label maps.
 
 The preprocessing (a run's degradation, the authors' PIL chain) and the forward are
-``ulrzoo.inference``'s: the same path eval, the bench and the coming privacy and navigation code use.
+``ulrzoo.inference``'s: the same path eval, the bench, privacy and navigation use. `backend` other than eager,
+or `precision` other than fp32, runs the model's exported graph instead (``ulrzoo.deploy``: exported on first
+use into the cache, int8 calibrated on the model's train split); on the CPU only. `threads` sets the
+intra-op threads of any backend (0: the library's default).
 """
 
 from __future__ import annotations
@@ -46,6 +50,9 @@ from PIL import Image, ImageDraw
 from ulrzoo.checkpoint import load_checkpoint
 from ulrzoo.cli import KeyValueArgs, boolean
 from ulrzoo.data.classes import CLASS_NAMES, PALETTE, colorize
+from ulrzoo.deploy.formats import BACKENDS
+from ulrzoo.deploy.precision import PRECISIONS
+from ulrzoo.deploy.runners import DeployedPredictor, deployed
 from ulrzoo.errors import CheckpointFormatError
 from ulrzoo.inference import Inference, prepare_pil, prepare_run, resolve_device  # noqa: F401  (re-exported)
 from ulrzoo.io import atomic_write_bytes
@@ -77,11 +84,16 @@ ARGS = KeyValueArgs(
               "save_sr": (False, "also write the SR image (<name>_sr.npy)"),
               "save_logits": (False, "also write the logits (<name>_logits.npy)"),
               "save_lr": (False, "also write the ULR input (<name>_lr.png)"),
-              "device": ("auto", "auto | cpu | cuda[:N]")},
-    types={"save_sr": boolean, "save_logits": boolean, "save_lr": boolean}, overrides=False)
+              "device": ("auto", "auto | cpu | cuda[:N]"),
+              "backend": ("eager", "eager | onnx | torchscript | pt2 (an exported graph, made on first use)"),
+              "precision": ("fp32", "fp32 | bf16 (eager) | int8 (onnx)"),
+              "threads": (0, "intra-op threads (0: the backend's default)")},
+    types={"save_sr": boolean, "save_logits": boolean, "save_lr": boolean, "threads": int},
+    choices={"backend": BACKENDS, "precision": PRECISIONS}, overrides=False)
 
 
-def load_predictor(ckpt: str | Path, device: str | torch.device = "cpu") -> Inference:
+def load_predictor(ckpt: str | Path, device: str | torch.device = "cpu", backend: str = "eager",
+                   precision: str = "fp32", threads: int = 0) -> Inference | DeployedPredictor:
     """Load a model file (a run's weights.pt or folder, or a converted inference checkpoint) for inference."""
     try:
         loaded = load_checkpoint(ckpt)
@@ -89,6 +101,12 @@ def load_predictor(ckpt: str | Path, device: str | torch.device = "cpu") -> Infe
         raise ValueError(f"predict: {err}") from err
     if loaded.seg is None:
         raise ValueError(f"predict: {loaded.path} is an SR-only model ({loaded.pipeline}); predict needs a segmenter")
+    if threads:
+        torch.set_num_threads(threads)
+    if backend != "eager" or precision != "fp32":
+        if resolve_device(device).type != "cpu" and str(device) != "auto":
+            raise ValueError(f"predict: backend={backend} precision={precision} runs on the CPU; use device=cpu")
+        return DeployedPredictor(loaded, deployed(loaded, backend, precision, threads or None))
     device = resolve_device(device)
     return Inference(loaded.model.to(device), loaded.preprocess, device)
 
@@ -257,7 +275,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"predict: skipping {len(skipped)} file(s) named like predict's own outputs "
                   f"(*_pred.png, *_vis.png, *_lr.png) in {settings['input']}", file=sys.stderr)
         out_dir = _writable_folder(Path(settings["out"]))   # before the model loads: a bad out costs nothing
-        predictor = load_predictor(settings["ckpt"], settings["device"])
+        predictor = load_predictor(settings["ckpt"], settings["device"], settings["backend"], settings["precision"],
+                                   settings["threads"])
         depth_of = _depth_lookup(settings["depth"]) if settings["depth"] else None
         if predictor.model.use_depth and depth_of is None:
             raise ValueError("predict: this model segments RGB-D input (trained with data.depth=true); give "
