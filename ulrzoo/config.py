@@ -95,6 +95,8 @@ VALUE_RULES: tuple[tuple[str, Rule], ...] = (
     ("scale.rrdb.*", integer(1)),
     ("scale.resnet_depth", Rule(lambda v: v in (18, 34, 50, 101, 152) and _is_int(v), "one of 18, 34, 50, 101, 152")),
     ("degrade.lr_size", integer(1)), ("degrade.quantize", BOOLEAN),
+    ("degrade.full_well", number(0.0, low_open=True)), ("degrade.read_noise", number(0.0)),
+    ("degrade.gamma", Rule(lambda v: v is None or (_is_number(v) and v > 0), "a number > 0 or null")),
     ("data.splits.train", integer(0, null=True)), ("data.splits.val", integer(0, null=True)),
     ("data.splits.test", integer(1, null=True)),            # the test split is what a run reports
     ("data.batch_size", integer(1)), ("data.eval_batch_size", integer(1, null=True)),

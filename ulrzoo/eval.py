@@ -1,6 +1,7 @@
 """Evaluate any model file on any dataset (zero-shot): the same test metrics as a run, into results.json.
 
-    python -m ulrzoo.eval ckpt=PATH [out=DIR] [device=auto|cpu|cuda] [force=true] [config overrides...]
+    python -m ulrzoo.eval ckpt=PATH [out=DIR] [device=auto|cpu|cuda] [force=true] [degrade_test=NAME]
+                          [config overrides...]
     python -m ulrzoo.eval ckpt=outputs/runs/ours-deeplab/quick-seed0 data=folder data.images=D data.labels=L \\
         data.label_map=nyu40
 
@@ -14,6 +15,10 @@ test metrics, as a run writes them. The model hash is the model file's content (
 name never share a folder); the data hash is the resolved data config (folders, label map, splits). A
 results.json already in `out` from another model or other data, or one that is not an eval's, is kept:
 the eval refuses unless `force=true`.
+
+`degrade_test=NAME` (a `conf/degrade/` name, e.g. `sensor`) makes the test frames with another degradation
+than the model's, at the model's LR size: a robustness test (a bicubic-trained model under the native
+sensor model). The results record it, and it is part of the data hash.
 """
 
 from __future__ import annotations
@@ -33,7 +38,7 @@ from torch import nn
 from ulrzoo import __version__
 from ulrzoo.checkpoint import LoadedModel, load_checkpoint
 from ulrzoo.cli import KeyValueArgs, boolean
-from ulrzoo.compose import compose
+from ulrzoo.compose import CONF_DIR, compose
 from ulrzoo.config import check_overrides
 from ulrzoo.data.classes import CLASS_NAMES
 from ulrzoo.errors import CheckpointFormatError, ConfigError
@@ -49,16 +54,18 @@ ARGS = KeyValueArgs(
     required={"ckpt": "a run folder or its weights.pt, or a converted authors' checkpoint"},
     optional={"out": ("", "where results.json goes (default <paths.output_dir>/eval/<model>-<hash>/<data>-<hash>)"),
               "device": ("auto", "auto | cpu | cuda[:N]"),
-              "force": (False, "overwrite a results.json in out that another model or other data wrote")},
+              "force": (False, "overwrite a results.json in out that another model or other data wrote"),
+              "degrade_test": ("", "a conf/degrade name: test frames made by it instead of the model's own")},
     types={"force": boolean},
     extra="config overrides choose the dataset: data=sunrgbd data.root=DIR | data=nyuv2 data.root=DIR |\n"
           "  data=folder data.images=DIR data.labels=DIR [data.label_map=nyu40] | data=synthetic",
 )
 
 
-def eval_config(model: LoadedModel, overrides: list[str]) -> DictConfig:
+def eval_config(model: LoadedModel, overrides: list[str], degrade_test: str | None = None) -> DictConfig:
     """The config that describes the data for this model: the user's data overrides on the model's own
-    pipeline, backbone, image sizes, degradation and depth input (which the overrides cannot change)."""
+    pipeline, backbone, image sizes, degradation and depth input (which the overrides cannot change); with
+    ``degrade_test``, the data's frames come from that conf/degrade config at the model's LR size."""
     scale = model.run.get("scale", "paper") if model.config is None else model.config["scale"]["name"]
     base = [f"+pipeline={model.pipeline}", f"+seg={model.seg_name}", f"scale={scale}"]
     banned = [o for o in overrides if override_root(o) in MODEL_ROOTS]
@@ -73,6 +80,15 @@ def eval_config(model: LoadedModel, overrides: list[str]) -> DictConfig:
         OmegaConf.set_struct(cfg, False)
         cfg.scale = OmegaConf.create(model.config["scale"])
         cfg.degrade = OmegaConf.create(model.config["degrade"])
+    if degrade_test:
+        file = CONF_DIR / "degrade" / f"{degrade_test}.yaml"
+        if not file.is_file():
+            names = sorted(p.stem for p in file.parent.glob("*.yaml"))
+            raise ConfigError(f"degrade_test={degrade_test}: no {file}; choose one of {', '.join(names)}")
+        node = OmegaConf.load(file)
+        node.lr_size = int(cfg.degrade.lr_size)   # the model's frame size
+        OmegaConf.set_struct(cfg, False)
+        cfg.data.degradation = node
     return cfg
 
 
@@ -128,7 +144,7 @@ def _refuse_foreign(results_file: Path, model_sha: str, data_sha: str) -> None:
 
 
 def evaluate(ckpt: str | Path, overrides: list[str], out: str | Path | None = None,
-             device: str = "auto", force: bool = False) -> dict[str, Any]:
+             device: str = "auto", force: bool = False, degrade_test: str | None = None) -> dict[str, Any]:
     """Test a model file on the data the overrides choose; writes and returns results.json's content.
 
     force: overwrite a results.json in ``out`` that another model or other data wrote (refused otherwise).
@@ -136,7 +152,7 @@ def evaluate(ckpt: str | Path, overrides: list[str], out: str | Path | None = No
     model = load_checkpoint(ckpt)
     if model.seg is None:
         raise ConfigError(f"eval: {model.path} is an SR-only model ({model.pipeline}); eval scores segmentations")
-    cfg = eval_config(model, overrides)
+    cfg = eval_config(model, overrides, degrade_test)
     plan = Plan.from_config(cfg)
     model_sha, data_sha = sha256_file(model.path), data_key(cfg)
     out_dir = Path(out) if out else _default_out(cfg, model, model_sha, data_sha)
@@ -159,7 +175,8 @@ def evaluate(ckpt: str | Path, overrides: list[str], out: str | Path | None = No
     results = {
         "eval": {"ckpt": str(model.path), "model_sha256": model_sha, "format": model.format,
                  "data": cfg.data.get("name"), "data_key": data_sha, "overrides": list(overrides),
-                 "degradation": repr(instantiate(cfg.degrade)),
+                 "degradation": repr(instantiate(cfg.data.degradation)),
+                 "model_degradation": repr(instantiate(cfg.degrade)), "degrade_test": degrade_test or None,
                  "hr_size": int(cfg.scale.hr), "depth": model.use_depth, "dataset": datamodule.describe(),
                  "ulrzoo_version": __version__},
         "run": {**model.run, "dir": str(out_dir)},
@@ -186,7 +203,8 @@ def main(argv: list[str] | None = None) -> int:
         return parsed
     own, overrides = parsed
     try:
-        results = evaluate(own["ckpt"], overrides, own["out"] or None, own["device"], own["force"])
+        results = evaluate(own["ckpt"], overrides, own["out"] or None, own["device"], own["force"],
+                           own["degrade_test"] or None)
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -18,6 +18,7 @@ from PIL import Image
 from ulrzoo.checkpoint import RUN_FORMAT, CheckpointFormatError, load_checkpoint
 from ulrzoo.config import ConfigError
 from ulrzoo.data.degrade import Degradation
+from ulrzoo.data.sensor import SensorDegradation
 from ulrzoo.eval import evaluate
 from ulrzoo.io import atomic_torch_save, safe_torch_load
 from ulrzoo.predict import load_predictor
@@ -59,6 +60,18 @@ def test_eval_on_the_runs_own_test_split_reproduces_its_test_metrics(trained, tm
     assert written["eval"]["data"] == "synthetic" and written["eval"]["format"] == RUN_FORMAT
     assert written["run"]["zoo"] == "fjl-deep" and written["test"]["images"] == 4
     assert written["eval"]["degradation"] == repr(Degradation(16, "bicubic", True))
+
+
+def test_eval_under_the_sensor_model_scores_other_frames_of_the_same_images(trained, tmp_path):
+    run_dir, _ = trained
+    plain = evaluate(run_dir, ["data.splits.test=4"], out=tmp_path / "plain", device="cpu")
+    noisy = evaluate(run_dir, ["data.splits.test=4"], out=tmp_path / "sensor", device="cpu", degrade_test="sensor")
+    assert noisy["eval"]["degrade_test"] == "sensor" and noisy["eval"]["data_key"] != plain["eval"]["data_key"]
+    assert noisy["eval"]["degradation"] == repr(SensorDegradation(16, 2000.0, 4.0, 2.2, 0))   # conf/degrade/sensor
+    assert noisy["eval"]["model_degradation"] == repr(Degradation(16, "bicubic", True))
+    assert noisy["test"]["images"] == 4 and noisy["test"]["psnr"] != plain["test"]["psnr"]
+    with pytest.raises(ConfigError, match="degrade_test=fog: no .*choose one of area, bicubic, bilinear, sensor"):
+        evaluate(run_dir, [], out=tmp_path / "x", degrade_test="fog")
 
 
 def test_eval_refuses_overrides_that_change_the_model(trained, tmp_path):
