@@ -17,6 +17,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+BOUNDARY_TOLERANCE = 0.0075   # BoundaryF's tolerance_frac (the paper's / MATLAB's default)
+
 __all__ = [
     "NonFiniteLossError",
     "pixel_l1",
@@ -155,8 +157,37 @@ def cross_entropy(logits: Tensor, target: Tensor, ignore_index: int = 255) -> Te
     return F.cross_entropy(logits, target, ignore_index=ignore_index, reduction="mean")
 
 
-def combine(terms: Mapping[str, Tensor], weights: Mapping[str, float], alpha: float) -> Tensor:
-    """The paper's total loss: (1 - alpha) * sum_k weights[k] * terms[k] + alpha * terms["ce"].
+def boundary_band(target: Tensor, ignore_index: int = 255, radius: int = 1) -> Tensor:
+    """(B, H, W) bool: labelled pixels within ``radius`` (Chebyshev) of a pixel of another labelled class."""
+    valid = target != ignore_index
+    labels = target.to(torch.float32).unsqueeze(1)
+    big = float(torch.iinfo(torch.int32).max)
+    window = dict(kernel_size=2 * radius + 1, stride=1, padding=radius)
+    highest = F.max_pool2d(torch.where(valid.unsqueeze(1), labels, -big), **window)   # ignored pixels never count
+    lowest = -F.max_pool2d(torch.where(valid.unsqueeze(1), -labels, -big), **window)
+    return (highest != lowest).squeeze(1) & valid
+
+
+def boundary_cross_entropy(logits: Tensor, target: Tensor, ignore_index: int = 255,
+                           tolerance: float = BOUNDARY_TOLERANCE) -> Tensor:
+    """Cross-entropy averaged over the band around the ground-truth boundaries (not in the paper).
+
+    The band is as wide as the boundary F-measure's match tolerance (``tolerance`` x the image diagonal,
+    rounded up: 5 px at 384, 1 px at 64; ulrzoo.metrics.boundary), so the term pays for the pixels BF scores. Added to CE it
+    up-weights the pixels near boundaries, as U-Net's border weight map does (Ronneberger et al., 2015), with
+    a band instead of an exponential decay. A batch without a boundary gives 0 (attached to the graph).
+    """
+    height, width = target.shape[-2:]
+    radius = max(1, math.ceil(tolerance * math.hypot(height, width)))
+    band = boundary_band(target, ignore_index, radius)
+    per_pixel = F.cross_entropy(logits, target.long(), ignore_index=ignore_index, reduction="none")
+    return (per_pixel * band).sum() / band.sum().clamp_min(1)
+
+
+def combine(terms: Mapping[str, Tensor], weights: Mapping[str, float], alpha: float,
+            seg_weights: Mapping[str, float] | None = None) -> Tensor:
+    """The paper's total loss: (1 - alpha) * sum_k weights[k] * terms[k] + alpha * terms["ce"], plus
+    alpha * sum_k seg_weights[k] * terms[k] for segmentation-side terms beside CE (``boundary``).
 
     The sum runs over the keys of ``weights`` (the SR-side terms: "l2", "fea", "adv", "l1",
     "percep", ...); a weight of 0 skips its term, even if that term is NaN or missing. Terms without
@@ -191,7 +222,13 @@ def combine(terms: Mapping[str, Tensor], weights: Mapping[str, float], alpha: fl
         if "ce" not in terms:
             raise KeyError(f"combine: alpha={alpha} is nonzero but no term 'ce' was computed "
                            f"(terms: {sorted(terms)}); set alpha=0 for SR-only training")
-        ce_part = float(alpha) * terms["ce"]
+        seg_total = terms["ce"]
+        for name, weight in (seg_weights or {}).items():
+            if float(weight) != 0.0:
+                if name not in terms:
+                    raise KeyError(f"combine: weight {name}={weight} is nonzero but no term {name!r} was computed")
+                seg_total = seg_total + float(weight) * terms[name]
+        ce_part = float(alpha) * seg_total
         total = ce_part if total is None else total + ce_part
     if total is None:
         if terms:  # every weight is zero: a zero loss that keeps the graph's device and dtype

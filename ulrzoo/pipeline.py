@@ -151,7 +151,7 @@ class ULRPipeline(L.LightningModule):
             with torch.no_grad():
                 f_real = self.afe(hr)
             features = (f_real, self.afe(sr_img))
-        for name in w:  # every term of plan.LOSS_TERMS has its computation here
+        for name in w:  # every SR-side term of plan.LOSS_TERMS has its computation here
             if name == "l1":
                 terms[name] = losses.pixel_l1(sr_img, hr)
             elif name == "l2":
@@ -162,12 +162,14 @@ class ULRPipeline(L.LightningModule):
                 terms[name] = losses.perceptual_l1(*features)
             elif name == "adv":
                 terms[name] = losses.generator_adv_loss(self.disc(sr_img, self._fake_condition(logits)))
+        if "boundary" in self.recipe.seg_weights:
+            terms["boundary"] = losses.boundary_cross_entropy(logits, label, self.ignore_index)
         return sr_img, logits, terms
 
     def training_step(self, batch: dict, batch_idx: int):
         sr_img, logits, terms = self.generator_terms(batch)
         losses.check_finite(terms, self.global_step)
-        loss = losses.combine(terms, self.recipe.sr_weights, self.recipe.alpha)
+        loss = losses.combine(terms, self.recipe.sr_weights, self.recipe.alpha, self.recipe.seg_weights)
         bs = batch["hr"].shape[0]
         self.log_dict({f"train/{k}": v.detach() for k, v in terms.items()}, batch_size=bs)
         self.log("train/loss", loss.detach(), prog_bar=True, batch_size=bs)

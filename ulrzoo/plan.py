@@ -40,11 +40,13 @@ STAGES = ("hr_seg", "sr_pretrain")
 
 @dataclass(frozen=True)
 class LossTerm:
-    """A term of L = (1-alpha) * sum_k w_k * term_k + alpha * CE; ``needs`` is the part it cannot go without."""
+    """A term of L = (1-alpha) * sum_sr w_k * term_k + alpha * (CE + sum_seg w_k * term_k); ``needs`` is the
+    part it cannot go without, ``side`` whether it belongs to the SR side or, like CE, the segmentation side."""
 
     name: str
     needs: str | None
     what: str
+    side: str = "sr"
 
 
 # The one table of the SR-side loss terms a pipeline may weight (`pipeline.weights`); CE is weighted by alpha.
@@ -54,6 +56,8 @@ LOSS_TERMS: Mapping[str, LossTerm] = MappingProxyType({t.name: t for t in (
     LossTerm("fea", "afe", "L1 + (1 - cos) of L2-normalised extractor features (the paper's L_fea)"),
     LossTerm("percep", "afe", "L1 of raw VGG features (ESRGAN's perceptual loss)"),
     LossTerm("adv", "disc", "non-saturating BCE through the discriminator (the paper's L_adv)"),
+    LossTerm("boundary", "seg", "CE over the band around ground-truth boundaries, BF's tolerance wide (not in "
+                                "the paper: its discussion's fix for the weak BF)", side="seg"),
 )})
 CE = LossTerm("ce", "seg", "pixel-wise cross-entropy, weighted by alpha (the paper's L_ce)")
 
@@ -90,12 +94,17 @@ class Recipe:
     @property
     def sr_weights(self) -> dict[str, float]:
         """The SR-side terms that actually contribute (none when alpha == 1)."""
-        return self.weights if self.alpha < 1.0 else {}
+        return {k: w for k, w in self.weights.items() if LOSS_TERMS[k].side == "sr"} if self.alpha < 1.0 else {}
+
+    @property
+    def seg_weights(self) -> dict[str, float]:
+        """The segmentation-side terms beside CE that actually contribute (none when alpha == 0)."""
+        return {k: w for k, w in self.weights.items() if LOSS_TERMS[k].side == "seg"} if self.alpha > 0 else {}
 
     @property
     def terms(self) -> tuple[LossTerm, ...]:
-        """Every term this recipe computes: CE when alpha > 0, then the weighted SR-side terms."""
-        return ((CE,) if self.alpha > 0 else ()) + tuple(LOSS_TERMS[k] for k in self.sr_weights)
+        """Every term this recipe computes: CE when alpha > 0, then the weighted SR- and seg-side terms."""
+        return ((CE,) if self.alpha > 0 else ()) + tuple(LOSS_TERMS[k] for k in (*self.sr_weights, *self.seg_weights))
 
     def needs(self, part: str) -> bool:
         return any(t.needs == part for t in self.terms)
