@@ -217,6 +217,12 @@ class Plan:
         for extra in ("disc", "afe"):
             if recipe.needs(extra):
                 parts[extra] = PartPlan("built", trains=extra == "disc")
+        afe_stage = OmegaConf.select(cfg, "afe.from_stage", default=None) if "afe" in parts else None
+        if afe_stage is not None:   # afe=hr_seg: the segmenter of that stage, frozen
+            if afe_stage != STAGE_FOR_PART["seg"]:
+                raise ConfigError(f"afe.from_stage={afe_stage}: the feature extractor can come from the "
+                                  f"{STAGE_FOR_PART['seg']} stage only")
+            parts["afe"] = PartPlan("stage", trains=False, stage=afe_stage)
         sr_in = int(cfg.sr.in_size) if p.sr_from in ("init", "stage") else None
         return cls(pipeline=str(p.name), seg_name=str(OmegaConf.select(cfg, "seg.name", default="none")),
                    is_stage=bool(p.is_stage), recipe=recipe, parts=MappingProxyType(parts),

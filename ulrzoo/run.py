@@ -30,6 +30,7 @@ from ulrzoo.io import atomic_torch_save, atomic_write_bytes, atomic_write_json, 
 from ulrzoo.loggers import finish_wandb, make_loggers
 from ulrzoo.metrics.efficiency import efficiency
 from ulrzoo.metrics.semantic import SegMetrics
+from ulrzoo.models.afe import SegmenterFeatures
 from ulrzoo.pipeline import ULRPipeline
 from ulrzoo.plan import Plan, stage_overrides
 from ulrzoo.stages import StageRecord, ensure_stage
@@ -67,10 +68,16 @@ def build_module(cfg: DictConfig, stages: dict[str, StageRecord], plan: Plan | N
     seg = build(cfg.seg) if plan.builds("seg") else None
     if plan.builds("seg") and plan.parts["seg"].source == "stage":
         _load_part(seg, "seg", stages["seg"])
+    afe = None
+    if plan.builds("afe") and plan.parts["afe"].source == "stage":   # afe=hr_seg: the stage's segmenter, frozen
+        afe = SegmenterFeatures(build(cfg.seg), from_stage=plan.parts["afe"].stage)
+        _load_part(afe.segmenter, "seg", stages["afe"])
+    elif plan.builds("afe"):
+        afe = build(cfg.afe)
     return ULRPipeline(
         sr=sr, seg=seg, recipe=plan.recipe,
         disc=build(cfg.disc) if plan.builds("disc") else None,
-        afe=build(cfg.afe) if plan.builds("afe") else None,
+        afe=afe,
         sr_in_size=sr_in, num_classes=int(cfg.num_classes), ignore_index=int(cfg.ignore_index),
         count_background=bool(cfg.count_background), optimizer=instantiate(cfg.optim), use_depth=plan.use_depth,
         test_metric_args=dict(lpips_weights=cfg.metrics.lpips_weights, fid_weights=cfg.metrics.fid_weights),

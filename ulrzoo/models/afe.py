@@ -393,3 +393,25 @@ class RadioFeatures(FeatureExtractor):
         if self.out_channels is None:
             self.out_channels = int(spatial.shape[1])
         return spatial
+
+
+class SegmenterFeatures(FeatureExtractor):
+    """``afe=hr_seg``: a segmenter's encoder (its ``features``: RGB [0, 1] -> deepest encoder features), frozen.
+
+    ``segmenter`` is built from the run's seg config; the run loads the ``from_stage`` stage's seg weights
+    into it (``ulrzoo.run.build_module``). The segmenter normalizes its own input.
+    """
+
+    def __init__(self, segmenter: nn.Module, from_stage: str = "hr_seg") -> None:
+        super().__init__()
+        if not callable(getattr(segmenter, "features", None)):
+            raise TypeError(f"SegmenterFeatures: {type(segmenter).__name__} has no features(x) method "
+                            "(deeplab, sam and dformer have one)")
+        self.segmenter, self.from_stage = segmenter, from_stage
+        self._freeze()
+
+    def normalize(self, x: torch.Tensor) -> torch.Tensor:
+        return x
+
+    def extract(self, x: torch.Tensor) -> torch.Tensor:
+        return self.segmenter.features(x)

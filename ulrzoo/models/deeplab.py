@@ -246,6 +246,12 @@ class DeepLabV3Plus(nn.Module):
                 f"unexpected keys {list(result.unexpected_keys)}"
             )
 
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        """RGB [0, 1] -> the encoder's deepest features (B, C, H/os, W/os) (``afe=hr_seg``)."""
+        if self.input_norm == "imagenet":
+            x = (x - self.pixel_mean) / self.pixel_std
+        return self.backbone(x)[0]
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if x.ndim != 4 or x.shape[1] != 3:
             raise ValueError(f"DeepLabV3Plus.forward: expected (B, 3, H, W) RGB in [0, 1], got shape {tuple(x.shape)}")

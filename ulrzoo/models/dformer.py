@@ -517,6 +517,13 @@ class DFormerSeg(nn.Module):
         """Strictly load an official DFormer encoder checkpoint into ``backbone``."""
         self.backbone.load_pretrained(path, allow_pickle=allow_pickle)
 
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        """RGB [0, 1] -> the last encoder stage's features (``afe=hr_seg``). A feature loss compares images, so
+        the depth branch gets what depth_source gives without a depth frame: zeros, or else the RGB image."""
+        rgb = (x - self.rgb_mean) / self.rgb_std
+        depth_in = torch.full_like(rgb[:, :1], -DEPTH_MEAN / DEPTH_STD) if self.depth_source == "zeros" else rgb
+        return self.backbone(rgb, depth_in)[-1]
+
     def forward(self, x: torch.Tensor, depth: torch.Tensor | None = None) -> torch.Tensor:
         if x.ndim != 4 or x.shape[1] != 3:
             raise ValueError(f"DFormerSeg: x must be an RGB batch (B, 3, H, W) in [0,1], got {tuple(x.shape)}")

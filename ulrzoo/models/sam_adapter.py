@@ -361,6 +361,12 @@ class SamAdapterSeg(nn.Module):
         """SAM-normalized (B, 3, img_size, img_size) -> neck features (B, 256, img_size/16, img_size/16)."""
         return self.encoder(x)
 
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        """RGB [0, 1] -> the adapted encoder's neck features (B, 256, img_size/16, img_size/16) (``afe=hr_seg``)."""
+        if tuple(x.shape[-2:]) != (self.img_size, self.img_size):
+            x = F.interpolate(x, size=(self.img_size, self.img_size), mode="bilinear", align_corners=False)
+        return self.encode(self.normalize(x))
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """RGB (B, 3, H, W) in [0, 1] -> logits (B, num_classes, H, W)."""
         if x.ndim != 4 or x.shape[1] != 3:
