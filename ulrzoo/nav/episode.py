@@ -1,0 +1,190 @@
+"""One navigation episode: world + start -> Algorithm 1 -> episode.json, a top-down map, a frame strip.
+
+Success is judged as the paper does, on the final frame: the target's pixels cover at least the stop
+fraction (40%) of it. It is scored on the ground-truth labels of that frame; the segmenter's own claim
+(its prediction's coverage, and whether the algorithm said "found") is recorded beside it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from PIL import Image
+
+from ulrzoo.data.classes import CLASS_INDEX, CLASS_NAMES, PALETTE, colorize
+from ulrzoo.errors import ConfigError
+from ulrzoo.io import atomic_write, atomic_write_json
+from ulrzoo.nav.algorithm import Navigator, Outcome, class_fraction
+from ulrzoo.nav.engine import Scene
+from ulrzoo.nav.robot import Pose, SimRobot, check_start, circle_hits
+from ulrzoo.nav.scoring import shortest_path, spl, success_viewpoints, temporal_consistency
+from ulrzoo.nav.world import TARGET_CLASSES, World, build_world
+
+STARTS = ("corridor", "room")
+
+
+@dataclass
+class Episode:
+    world: World
+    start: Pose
+    target: str
+    outcome: Outcome
+    record: dict[str, Any]
+
+
+def start_pose(world: World, start: str, seed: int, radius: float) -> Pose:
+    """A seeded collision-free start: ``corridor`` (anywhere along it) or ``room`` (inside a random room),
+    any heading; or ``X,Y,YAW`` given explicitly (checked: never inside a wall or furniture)."""
+    if start not in STARTS:
+        try:
+            x, y, yaw = (float(v) for v in start.split(","))
+        except ValueError:
+            raise ConfigError(f"nav: start={start!r}; use corridor, room or X,Y,YAW (metres, degrees)") from None
+        pose = Pose(x, y, yaw % 360)
+        check_start(world, pose, radius)
+        return pose
+    rng = np.random.default_rng([int(seed), 31, STARTS.index(start)])
+    obstacles = world.obstacles()
+    for _ in range(500):
+        if start == "corridor":
+            r = world.corridor
+            x, y = rng.uniform(r.x0 + 0.5, r.x1 - 0.5), rng.uniform(-0.25, 0.25)
+        else:
+            r = world.rooms[int(rng.integers(len(world.rooms)))]
+            x, y = rng.uniform(r.x0 + 0.4, r.x1 - 0.4), rng.uniform(r.y0 + 0.4, r.y1 - 0.4)
+        if not any(circle_hits(x, y, radius + 0.05, o) for o in obstacles):
+            return Pose(float(x), float(y), float(rng.uniform(0, 360)))
+    raise RuntimeError(f"nav: no free {start} start found in plan {world.plan_seed}")
+
+
+def run_episode(segmenter, cfg, target: str, start: str = "corridor", seed: int = 0,
+                world: World | None = None) -> Episode:
+    """One episode of ``target`` from ``start`` with the protocol's repeat ``seed`` (it perturbs the
+    furniture layout of the fixed house ``protocol.world_seed`` and the start pose)."""
+    if target not in CLASS_INDEX or target in ("background",):
+        raise ConfigError(f"nav: unknown target class {target!r}; choose one of {list(TARGET_CLASSES)} "
+                          f"(or another of {list(CLASS_NAMES[1:])})")
+    if world is None:
+        world = build_world(cfg.world, plan_seed=int(cfg.protocol.world_seed), layout_seed=int(seed))
+    rc = cfg.robot
+    pose = start_pose(world, start, seed, float(rc.radius))
+    t0 = time.perf_counter()
+    scene = Scene(world, float(rc.camera_height), float(rc.camera_pitch_deg), float(rc.fovy_deg))
+    size = int(cfg.render.size or segmenter.size)
+
+    def degrade(rgb: np.ndarray) -> np.ndarray:   # the model's own degradation: HR view -> its ULR frame
+        return segmenter.preprocess(rgb)[0]
+
+    robot = SimRobot(scene, pose, size, degrade, privacy=segmenter.privacy, radius=float(rc.radius),
+                     collision_step=float(rc.collision_step_m))
+    navigator = Navigator(robot, segmenter, target, cfg.algorithm, float(rc.camera_height),
+                          float(rc.camera_pitch_deg), float(rc.fovy_deg))
+    build_s = time.perf_counter() - t0
+    outcome = navigator.run()
+    t1 = time.perf_counter()   # scoring (the success viewpoints of SPL) is the evaluation's cost, not the robot's
+    goals = success_viewpoints(scene, target, float(rc.radius), float(cfg.algorithm.stop_fraction))
+    scoring_s = time.perf_counter() - t1
+    scene.close()
+    last = outcome.looks[-1]
+    tid = list(segmenter.class_names).index(target)
+    truth_cover = class_fraction(last.truth, CLASS_INDEX[target])
+    success = truth_cover >= float(cfg.algorithm.stop_fraction)
+    shortest = shortest_path(world, (pose.x, pose.y), goals, float(rc.radius))
+    o = robot.odometry
+    n = len(outcome.looks)
+    model_s = sum(lk.model_seconds for lk in outcome.looks)
+    tc = temporal_consistency([lk.pred for lk in outcome.looks], [lk.truth for lk in outcome.looks])
+    record = {
+        "target": target, "start": start, "seed": int(seed), "segmenter": segmenter.name,
+        "world": {"plan_seed": world.plan_seed, "layout_seed": world.layout_seed, "rooms": len(world.rooms),
+                  "pieces": [p.cls for p in world.pieces]},
+        "start_pose": [pose.x, pose.y, pose.yaw],
+        "success": bool(success), "claimed_found": bool(outcome.found), "stop_reason": outcome.reason,
+        "final_target_fraction": {"truth": truth_cover, "claimed": class_fraction(last.pred, tid)},
+        "steps": o.steps, "rotations": o.rotations, "forward_moves": o.forwards, "collisions": o.collisions,
+        "path_length_m": o.path_length, "shortest_path_m": shortest,
+        "success_viewpoints": len(goals),
+        "spl": spl(success, shortest, o.path_length),
+        "frames_segmented": n, "temporal_consistency": tc,
+        "seconds": {"render": robot.render_seconds, "model": model_s, "planning": outcome.planning_seconds,
+                    "setup": build_s, "scoring": scoring_s, "per_frame": (robot.render_seconds + model_s) / max(n, 1)},
+        "render_size": size, "privacy": bool(segmenter.privacy),
+        "trajectory": [list(p) for p in o.trajectory], "waypoints": [list(w) for w in outcome.waypoints],
+    }
+    return Episode(world, pose, target, outcome, record)
+
+
+# ---------------------------------------------------------------------------------------------- figures
+def draw_map(episode: Episode, path: str | Path) -> Path:
+    """Top-down map: walls, furniture by class colour (the target outlined), trajectory, waypoints, start."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    world = episode.world
+    b = world.bounds
+    fig, ax = plt.subplots(figsize=(max(4, (b.x1 - b.x0) * 0.9), max(3, (b.y1 - b.y0) * 0.9)), dpi=100)
+    for box in world.boxes:
+        if box.cls in ("ceiling",):
+            continue
+        fp = box.footprint
+        colour = PALETTE[CLASS_INDEX[box.cls]] / 255.0
+        is_target = box.cls == episode.target
+        ax.add_patch(Rectangle((fp.x0, fp.y0), fp.x1 - fp.x0, fp.y1 - fp.y0, facecolor=colour,
+                               edgecolor="red" if is_target else "none", linewidth=2 if is_target else 0, zorder=2))
+    traj = np.array(episode.record["trajectory"])
+    ax.plot(traj[:, 0], traj[:, 1], "-", color="black", linewidth=1.5, zorder=3, label="trajectory")
+    for x, y, yaw in traj[-1:]:
+        ax.arrow(x, y, 0.3 * math.cos(math.radians(yaw)), 0.3 * math.sin(math.radians(yaw)), width=0.03, color="black", zorder=4)
+    if episode.record["waypoints"]:
+        wp = np.array(episode.record["waypoints"])
+        ax.plot(wp[:, 0], wp[:, 1], "x", color="blue", markersize=7, zorder=4, label="waypoints")
+    ax.plot([episode.start.x], [episode.start.y], "o", color="green", markersize=8, zorder=4, label="start")
+    handles = [Rectangle((0, 0), 1, 1, facecolor=PALETTE[CLASS_INDEX[c]] / 255.0) for c in ("wall", *TARGET_CLASSES)]
+    ax.legend(handles + ax.get_legend_handles_labels()[0], ["wall", *TARGET_CLASSES] + ax.get_legend_handles_labels()[1],
+              loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7)
+    r = episode.record
+    ax.set_title(f"{r['segmenter']}: {r['target']} from {r['start']} (seed {r['seed']}): "
+                 f"{'success' if r['success'] else 'failure'}, {r['stop_reason']}, {r['steps']} steps", fontsize=8)
+    ax.set_xlim(b.x0 - 0.3, b.x1 + 0.3)
+    ax.set_ylim(b.y0 - 0.3, b.y1 + 0.3)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    fig.tight_layout()
+    out = atomic_write(path, lambda f: fig.savefig(f, format="png"))
+    plt.close(fig)
+    return out
+
+
+def frame_strip(episode: Episode, max_frames: int = 16) -> np.ndarray:
+    """Columns of evenly chosen frames: the 16x16 input (nearest-upsampled), the SR output, the segmentation."""
+    looks = episode.outcome.looks
+    idx = np.unique(np.linspace(0, len(looks) - 1, min(max_frames, len(looks))).round().astype(int))
+    cols = []
+    for i in idx:
+        lk = looks[i]
+        s = lk.pred.shape[0]
+        lr = lk.lr if lk.lr is not None else np.zeros((16, 16, 3), np.uint8)
+        up = np.asarray(Image.fromarray(lr).resize((s, s), Image.NEAREST))
+        sr = lk.sr if lk.sr is not None else colorize(lk.truth)   # the oracle: its "segmenter input" is the truth
+        cols.append(np.concatenate([up, sr, colorize(lk.pred)], axis=0))
+        cols.append(np.full((3 * s, 2, 3), 255, np.uint8))
+    return np.concatenate(cols[:-1], axis=1)
+
+
+def write_episode(episode: Episode, out: str | Path) -> Path:
+    """episode.json, map.png and frames.png into ``out``; returns the episode.json path."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    draw_map(episode, out / "map.png")
+    strip = Image.fromarray(frame_strip(episode))
+    atomic_write(out / "frames.png", lambda f: strip.save(f, format="PNG"))
+    return atomic_write_json(out / "episode.json", episode.record)

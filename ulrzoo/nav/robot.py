@@ -1,0 +1,159 @@
+"""The robot protocol (what the navigation code may ask of a robot) and its simulator implementation.
+
+A robot gives ``capture()`` (the frame as its camera delivers it), ``rotate(deg)``, ``forward(m)`` and
+``pose()``. In privacy mode :class:`SimRobot` renders the HR view, reduces it with the model's own
+degradation and drops it: only the ULR frame leaves :meth:`SimRobot.capture`. The ground truth of the last
+frame (``truth()``) exists only in simulation: it scores success and feeds the oracle segmenter.
+
+A real robot implements the same four calls; docs/NAV.md sketches a ROS 2 node (``cmd_vel`` out, a camera
+topic in).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from ulrzoo.errors import ConfigError
+from ulrzoo.nav.engine import Scene
+from ulrzoo.nav.world import Rect, World
+
+
+@dataclass(frozen=True)
+class Pose:
+    x: float
+    y: float
+    yaw: float   # degrees, 0 = +x, counter-clockwise
+
+
+@dataclass
+class Frame:
+    """What the camera delivers: the ULR frame (privacy mode) or the HR frame (a full-resolution model)."""
+
+    lr: np.ndarray | None = None   # (h, w, 3) uint8
+    hr: np.ndarray | None = None   # (H, W, 3) uint8; None in privacy mode
+
+
+class Robot(Protocol):
+    def capture(self) -> Frame: ...
+    def rotate(self, deg: float) -> None: ...
+    def forward(self, m: float) -> float: ...   # the distance actually moved (a bump stops it early)
+    def pose(self) -> Pose: ...
+
+
+def circle_hits(x: float, y: float, r: float, rect: Rect) -> bool:
+    """Whether a circle of radius r at (x, y) overlaps an axis-aligned rectangle."""
+    dx = max(rect.x0 - x, 0.0, x - rect.x1)
+    dy = max(rect.y0 - y, 0.0, y - rect.y1)
+    return dx * dx + dy * dy < r * r
+
+
+@dataclass
+class Odometry:
+    steps: int = 0
+    rotations: int = 0
+    forwards: int = 0
+    collisions: int = 0
+    path_length: float = 0.0
+    trajectory: list[tuple[float, float, float]] = field(default_factory=list)
+
+
+class SimRobot:
+    """The simulated robot in a :class:`Scene`.
+
+    Args:
+        scene: the world on the engine.
+        start: the start pose; refused (ConfigError) when the robot would overlap a wall or furniture.
+        render_size: side of the rendered HR view.
+        degrade: HR uint8 image -> ULR uint8 frame (the model's own degradation); required in privacy mode.
+        privacy: deliver only the ULR frame (default); False delivers the HR frame (full-resolution models).
+        radius: the robot's collision circle (m); collision_step: forward() moves in steps of this size.
+    """
+
+    def __init__(self, scene: Scene, start: Pose, render_size: int, degrade: Callable[[np.ndarray], np.ndarray] | None,
+                 privacy: bool = True, radius: float = 0.2, collision_step: float = 0.02) -> None:
+        if privacy and degrade is None:
+            raise ValueError("SimRobot: privacy mode needs the degradation that makes the ULR frame")
+        self.scene, self.world = scene, scene.world
+        self.render_size, self.degrade, self.privacy = int(render_size), degrade, bool(privacy)
+        self.radius, self.collision_step = float(radius), float(collision_step)
+        self._obstacles = self.world.obstacles()
+        check_start(self.world, start, self.radius, self._obstacles)
+        self._pose = start
+        self._truth: np.ndarray | None = None
+        self.odometry = Odometry(trajectory=[(start.x, start.y, start.yaw)])
+        self.render_seconds = 0.0
+
+    # --- the protocol ------------------------------------------------------------------------
+    def pose(self) -> Pose:
+        return self._pose
+
+    def capture(self) -> Frame:
+        t = time.perf_counter()
+        rgb, labels = self.scene.render(self._pose.x, self._pose.y, self._pose.yaw, self.render_size)
+        self._truth = labels
+        if self.privacy:
+            lr = self.degrade(rgb)
+            del rgb   # the HR view goes no further than its degradation
+            frame = Frame(lr=lr)
+        else:
+            frame = Frame(lr=self.degrade(rgb) if self.degrade else None, hr=rgb)
+        self.render_seconds += time.perf_counter() - t
+        return frame
+
+    def rotate(self, deg: float) -> None:
+        p = self._pose
+        self._pose = Pose(p.x, p.y, (p.yaw + float(deg)) % 360.0)
+        self.odometry.steps += 1
+        self.odometry.rotations += 1
+        self.odometry.trajectory.append((p.x, p.y, self._pose.yaw))
+
+    def forward(self, m: float) -> float:
+        """Move ``m`` metres along the heading in small steps; stop before the first contact (a bump)."""
+        p = self._pose
+        heading = math.radians(p.yaw)
+        ux, uy = math.cos(heading), math.sin(heading)
+        moved, m = 0.0, float(m)
+        bumped = False
+        while moved < m - 1e-9:
+            step = min(self.collision_step, m - moved)
+            nx, ny = p.x + ux * (moved + step), p.y + uy * (moved + step)
+            if self.collides(nx, ny):
+                bumped = True
+                break
+            moved += step
+        self._pose = Pose(p.x + ux * moved, p.y + uy * moved, p.yaw)
+        o = self.odometry
+        o.steps += 1
+        o.forwards += 1
+        o.collisions += int(bumped)
+        o.path_length += moved
+        o.trajectory.append((self._pose.x, self._pose.y, p.yaw))
+        return moved
+
+    # --- simulation only -----------------------------------------------------------------------
+    def collides(self, x: float, y: float) -> bool:
+        return any(circle_hits(x, y, self.radius, r) for r in self._obstacles)
+
+    def truth(self) -> np.ndarray:
+        """The ground-truth labels of the last captured frame (simulation only: scoring, oracle)."""
+        if self._truth is None:
+            raise RuntimeError("SimRobot.truth: no frame captured yet")
+        return self._truth
+
+
+def check_start(world: World, start: Pose, radius: float, obstacles: list[Rect] | None = None) -> None:
+    """Refuse a start pose outside the house or overlapping a wall or a piece of furniture (ConfigError)."""
+    if world.region_of(start.x, start.y) is None:
+        raise ConfigError(f"nav: start pose ({start.x:.2f}, {start.y:.2f}) is outside the house "
+                          f"(bounds {world.bounds}); pick a point in the corridor or a room")
+    for box in world.boxes:
+        if box.solid and circle_hits(start.x, start.y, radius, box.footprint):
+            what = f"a {box.cls}" if box.piece >= 0 else "a wall"
+            raise ConfigError(f"nav: start pose ({start.x:.2f}, {start.y:.2f}) puts the robot (radius {radius} m) "
+                              f"inside {what} at {box.footprint}; choose another start (or start=corridor|room)")

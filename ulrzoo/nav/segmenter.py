@@ -1,0 +1,101 @@
+"""Segmenters for navigation: a trained model (through the one inference path) or the ground-truth oracle.
+
+``load_segmenter("oracle")`` segments with the simulator's labels (the ceiling of the algorithm itself);
+any other value is a model file or run folder, loaded with :func:`ulrzoo.checkpoint.load_checkpoint` and run
+through :class:`ulrzoo.inference.Inference`. A model trained on HR images (PP-384) sees the HR frame, as
+the paper's upper bound does; every other model sees only the ULR frame.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from ulrzoo.checkpoint import load_checkpoint
+from ulrzoo.data.classes import CLASS_NAMES
+from ulrzoo.data.degrade import Degradation
+from ulrzoo.errors import ConfigError
+from ulrzoo.inference import Inference, Preprocess, ULRModel, resolve_device
+from ulrzoo.nav.robot import Frame, SimRobot
+
+
+@dataclass
+class Segmentation:
+    pred: np.ndarray             # (S, S) uint8 class ids
+    sr: np.ndarray | None        # (S, S, 3) uint8: what the segmenter saw (SR output / HR frame); None for the oracle
+    seconds: float
+
+
+class OracleSegmenter:
+    """Ground truth in place of a model: the labels the engine rendered for the last frame."""
+
+    name = "oracle"
+    privacy = True
+    class_names = CLASS_NAMES
+
+    def __init__(self, size: int = 64, lr_size: int = 16) -> None:
+        self.size = int(size)
+        degradation = Degradation(lr_size=int(lr_size))
+        self.preprocess = Preprocess("ulrzoo", int(lr_size), self.size, None, degradation)
+
+    def __call__(self, frame: Frame, robot: SimRobot) -> Segmentation:
+        return Segmentation(robot.truth().copy(), None, 0.0)
+
+
+class ModelSegmenter:
+    """A trained model: ULR frame (or HR frame for an HR-trained model) -> its segmentation."""
+
+    def __init__(self, path: str | Path, device: str = "cpu") -> None:
+        self.loaded = load_checkpoint(path)
+        if self.loaded.seg is None:
+            raise ConfigError(f"nav: {self.loaded.path} is an SR-only model ({self.loaded.pipeline}); navigation "
+                              "needs a segmenter")
+        self.class_names = model_class_names(self.loaded.config, self.loaded.path)
+        self.name = str(self.loaded.run.get("zoo") or self.loaded.pipeline)
+        self.preprocess = self.loaded.preprocess
+        self.size = int(self.loaded.hr_size)
+        self.privacy = self.loaded.input != "hr"   # PP-384 sees full-resolution frames (the paper's upper bound)
+        dev = resolve_device(device)
+        model = self.loaded.model if self.privacy else ULRModel(nn.Identity(), self.loaded.seg).eval()
+        self.inference = Inference(model.to(dev), self.preprocess, dev)
+
+    def __call__(self, frame: Frame, robot: SimRobot) -> Segmentation:
+        t = time.perf_counter()
+        if self.privacy:
+            out = self.inference(frame.lr)
+            sr = out["sr"]
+        else:   # the HR frame itself is the segmenter's input
+            with torch.inference_mode():
+                x = torch.from_numpy(frame.hr).permute(2, 0, 1).float().div(255)[None].to(self.inference.device)
+                sr_t, logits = self.inference.model(x)
+            out = {"pred": logits.argmax(1)[0].to(torch.uint8).cpu().numpy()}
+            sr = sr_t[0].float().cpu().numpy()
+        sr_u8 = (np.clip(sr, 0, 1) * 255).round().astype(np.uint8).transpose(1, 2, 0)
+        return Segmentation(out["pred"], sr_u8, time.perf_counter() - t)
+
+
+def model_class_names(config: dict | None, where) -> tuple[str, ...]:
+    """The class names a model predicts: its config's ``class_names`` if any, else the paper's first
+    ``num_classes``; ConfigError when ``floor`` is not among them (floor-based navigation needs it)."""
+    config = config or {}
+    names = config.get("class_names")
+    if names is None:
+        n = int(config.get("num_classes", len(CLASS_NAMES)))
+        names = CLASS_NAMES[:n]
+    names = tuple(str(c) for c in names)
+    if "floor" not in names:
+        raise ConfigError(f"nav: the model {where} predicts {list(names)}, without 'floor'; FloorBasedNavigation "
+                          "needs a floor class: use a model trained on the paper's 14 classes (e.g. data=simworld)")
+    return names
+
+
+def load_segmenter(ckpt: str, device: str = "cpu", oracle_size: int = 64):
+    """``oracle`` -> OracleSegmenter; anything else -> ModelSegmenter of that model file / run folder."""
+    if str(ckpt) == "oracle":
+        return OracleSegmenter(size=oracle_size)
+    return ModelSegmenter(ckpt, device=device)

@@ -1,0 +1,84 @@
+"""Table 9 (object-goal navigation, 40 trials) from the results.json files of ``python -m ulrzoo.nav.evaluate``.
+
+Rows follow the paper (FJL-Deep, MMT-Seg-DF, Ours, PP-SAM-384 on full-resolution frames), then the
+ground-truth oracle (the ceiling of the algorithm itself, not in the paper). Success is beside the paper's
+value; SPL, mean steps, temporal consistency and seconds per episode are beyond the paper.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from ulrzoo.report.collect import Stat
+from ulrzoo.report.tables import Cell, Column, Row, Table
+
+# Table 9 of the paper: success rate over 40 trials (4 targets x 2 starts x 5 repeats), as fractions.
+PAPER_TABLE9 = {"fjl-deep": 0.625, "mmtseg-df": 0.650, "ours": 0.850, "pp384-sam": 0.925}
+ROWS = (("fjl-deep", "FJL-Deep"), ("mmtseg-df", "MMT-Seg-DF"), ("ours", "Ours"),
+        ("pp384-sam", "PP-SAM-384 (full-resolution frames)"), ("oracle", "Oracle (ground-truth segmentation)"))
+COLUMNS = (Column("success", "success"), Column("spl", "SPL", diff=False),
+           Column("mean_steps", "steps", 1, diff=False), Column("temporal_consistency", "temp. consistency", diff=False),
+           Column("seconds_per_episode", "s/episode", 1, diff=False))
+
+
+def is_nav_results(raw) -> bool:
+    """Whether a parsed results.json is a navigation evaluation's."""
+    return isinstance(raw, dict) and isinstance(raw.get("nav"), dict) and isinstance(raw.get("summary"), dict)
+
+
+def find_nav_results(dirs: list[str | os.PathLike]) -> list[dict]:
+    """Every navigation results.json under ``dirs`` (a folder or a results.json path each)."""
+    found = []
+    for d in dirs:
+        d = Path(d)
+        paths = [d] if d.is_file() else sorted(d.rglob("results.json")) if d.is_dir() else []
+        for path in paths:
+            try:
+                raw = json.loads(path.read_text())
+            except (OSError, ValueError):
+                continue
+            if is_nav_results(raw):
+                found.append({**raw, "_path": str(path)})
+    return found
+
+
+def _value(summary: dict, key: str) -> float | None:
+    v = summary.get(key)
+    if key == "seconds_per_episode" and isinstance(v, dict):
+        v = v.get("episode")
+    return None if v is None else float(v)
+
+
+def table9(results: list[dict]) -> Table:
+    """Table 9 with our numbers (one evaluation per row: ``n`` counts evaluations, not trials) beside the paper's."""
+    by_name: dict[str, list[dict]] = {}
+    for r in results:
+        by_name.setdefault(str(r["nav"].get("zoo") or r["nav"].get("name")), []).append(r)
+    rows = []
+    known = {key for key, _ in ROWS}
+    for key, label in ROWS + tuple((k, k) for k in sorted(by_name) if k not in known):
+        runs = by_name.get(key, [])
+        cells = {c.key: Cell(Stat.of([_value(r["summary"], c.key) for r in runs]),
+                             PAPER_TABLE9.get(key) if c.key == "success" else None) for c in COLUMNS}
+        data = sorted({str((r["nav"].get("run") or {}).get("data")) for r in runs if r["nav"].get("run")})
+        scale = sorted({str((r["nav"].get("run") or {}).get("scale")) for r in runs if r["nav"].get("run")})
+        rows.append(Row(label, key if key in PAPER_TABLE9 else None, cells, data=", ".join(data) or None,
+                        scale=", ".join(scale) or None, runs=tuple(r["_path"] for r in runs if "_path" in r)))
+    trials = sorted({int(r["summary"]["trials"]) for r in results})
+    caption = ("Object-goal navigation (paper Sec. 4.5, Algorithm 1): success rate over "
+               f"{'/'.join(map(str, trials)) or '40'} trials (4 targets x 2 starts x 5 repeats). Paper: a real robot "
+               "in a real building; ours: the simulated MuJoCo house of ulrzoo.nav with models trained on "
+               "data=simworld. The numbers are NOT comparable to the paper's; the difference column only shows the gap.")
+    notes = ["SPL: success weighted by path length (Anderson et al. 2018), shortest path to the nearest success "
+             "viewpoint.", "temp. consistency: share of pixels whose true class is unchanged between consecutive "
+             "frames whose prediction is unchanged too (1.0 for the oracle).",
+             "s/episode: render + model + planning + world setup, mean over the trials."]
+    return Table("table9", "Table 9: object-goal navigation", COLUMNS, rows, caption, notes)
+
+
+def nav_tables(dirs: list[str | os.PathLike]) -> list[Table]:
+    """[Table 9] when ``dirs`` hold navigation evaluations, else []."""
+    results = find_nav_results(dirs)
+    return [table9(results)] if results else []
