@@ -324,6 +324,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--repeats", type=int, default=None, help="--deploy: timed frames (default: 20 quick, 3 paper)")
     args = ap.parse_args(argv)
     warnings.filterwarnings("ignore")
+    if args.deploy:
+        torch.set_num_threads(args.threads)
     print(f"ulrzoo bench · torch {torch.__version__} · {torch.get_num_threads()} threads · {os.cpu_count()} cores · "
           f"{cpu_description()}")
     if args.deploy:
