@@ -267,15 +267,15 @@ entries:
     paper: {}
 
   # --- Not in the paper: a boundary-aware term, the fix its discussion names for the weak BF --------
-  # (+pipeline.weights.boundary=W: CE over the band around ground-truth boundaries, as wide as BF's tolerance;
+  # (pipeline.weights.boundary=W: CE over the band around ground-truth boundaries, as wide as BF's tolerance;
   # alpha-weighted beside CE; compare BF and mIoU with `ours` / `ours-df` in the same seeds.)
   - name: ours-boundary
     label: Ours + boundary term (ulrzoo)
-    overrides: [+pipeline=ours, +seg=deeplab, +pipeline.weights.boundary=1.0]
+    overrides: [+pipeline=ours, +seg=deeplab, pipeline.weights.boundary=1.0]
     tables: [ours]
     paper: {}
   - name: ours-boundary-df
     label: Ours DF + boundary term (ulrzoo)
-    overrides: [+pipeline=ours, +seg=dformer, +pipeline.weights.boundary=1.0]
+    overrides: [+pipeline=ours, +seg=dformer, pipeline.weights.boundary=1.0]
     tables: [ours]
     paper: {}

@@ -189,7 +189,8 @@ class Inference:
 
     def __call__(self, image: Image.Image | np.ndarray, depth_mm: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """-> dict(pred uint8 (H, W), sr float32 (3, H, W), logits float32 (C, H, W), lr uint8 (h, w, 3),
-        gen_input float32 (3, h', w'): what the SR network saw, after the upsampling to its input size)."""
+        gen_input float32 (3, h', w'): what the SR network saw, after the upsampling to its input size).
+        pred and logits are None for an SR-only model."""
         lr, net_input = self.preprocess(image)
         depth = None
         if self.model.use_depth:
@@ -202,9 +203,10 @@ class Inference:
             seen = x if self.model.sr_in_size is None or tuple(x.shape[-2:]) == (self.model.sr_in_size,) * 2 \
                 else upsample_input(x, self.model.sr_in_size)
             sr, logits = self.model(seen, depth)
-            pred = logits.argmax(dim=1)
-        return {"pred": pred[0].to(torch.uint8).cpu().numpy(), "sr": sr[0].float().cpu().numpy(),
-                "logits": logits[0].float().cpu().numpy(), "lr": lr, "gen_input": seen[0].float().cpu().numpy()}
+        segmented = logits is not None   # an SR-only model (sr_pretrain, the privacy attacker) has no labels
+        return {"pred": logits.argmax(dim=1)[0].to(torch.uint8).cpu().numpy() if segmented else None,
+                "sr": sr[0].float().cpu().numpy(), "logits": logits[0].float().cpu().numpy() if segmented else None,
+                "lr": lr, "gen_input": seen[0].float().cpu().numpy()}
 
     predict = __call__
 

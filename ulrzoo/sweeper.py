@@ -9,6 +9,9 @@ configs name `hydra_plugins.ulrzoo_plugins.ZooSweeper`, a subclass of the `ZooSw
 from __future__ import annotations
 
 import logging
+import shlex
+import subprocess
+import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -128,13 +131,47 @@ if not OmegaConf.has_resolver("ulrzoo_zoo_extra"):
     OmegaConf.register_new_resolver("ulrzoo_zoo_extra", job_extra)
 
 
+class PrivacyStepError(HydraException):
+    """A privacy step after the sweep's jobs (an attack or the evaluation) failed; its command is named."""
+
+
+def job_folder(result: Any) -> Path:
+    """A finished job's run folder: ``run.dir`` of the results it returned, else Hydra's working dir."""
+    value = getattr(result, "_return_value", None)
+    if isinstance(value, dict) and isinstance(value.get("run"), dict) and value["run"].get("dir"):
+        return Path(value["run"]["dir"])
+    return Path(result.working_dir)
+
+
+def privacy_commands(privacy: Any, run_dirs: Sequence[Path], sweep_dir: Path) -> list[list[str]]:
+    """The steps after a privacy sweep's training jobs: one attacker per LR size (``python -m
+    ulrzoo.privacy.attack train``), then one evaluation of every job's SR output and every attacker
+    (``python -m ulrzoo.privacy ckpt=... attack=...``) into ``<sweep dir>/privacy``."""
+    py = [sys.executable, "-m"]
+    attacks = [sweep_dir / f"attack-lr{int(size)}" for size in privacy.get("attack_lr_sizes") or []]
+    cmds = [[*py, "ulrzoo.privacy.attack", "train", f"data={privacy.get('attack_data', 'privacy_synthetic')}",
+             f"lr_size={int(size)}", f"out={folder}", *map(str, privacy.get("attack_args") or [])]
+            for size, folder in zip(privacy.get("attack_lr_sizes") or [], attacks)]
+    cmds.append([*py, "ulrzoo.privacy", f"data={privacy.get('data', 'privacy_synthetic')}",
+                 f"evaluator={privacy.get('evaluator', 'ocr,face')}", *(f"ckpt={d}" for d in run_dirs),
+                 *(f"attack={a}" for a in attacks), f"out={sweep_dir / 'privacy'}",
+                 *map(str, privacy.get("eval_args") or [])])
+    return cmds
+
+
 class ZooSweeper(BasicSweeper):
-    """Runs zoo entries: jobs = entries x the command line's grid, launched by the configured launcher."""
+    """Runs zoo entries: jobs = entries x the command line's grid, launched by the configured launcher.
+
+    With ``privacy`` set (sweeps/sweep/privacy.yaml), the jobs are followed by the privacy steps of
+    :func:`privacy_commands`, each a subprocess (they are not Hydra jobs of this app: other CLIs, and the
+    evaluation needs every job's model at once); an attacker whose ``weights.pt`` exists is reused.
+    """
 
     def __init__(self, entries: Sequence[str] | None = None, max_batch_size: int | None = None,
-                 params: dict[str, str] | None = None) -> None:
+                 params: dict[str, str] | None = None, privacy: Any = None) -> None:
         super().__init__(max_batch_size=max_batch_size, params=params)
         self.entries = [str(e) for e in (entries or [])]
+        self.privacy = privacy
 
     def validate_batch_is_legal(self, batch: Sequence[Sequence[str]]) -> None:
         """Compose every job (as Hydra's basic sweeper does) and refuse DDP jobs."""
@@ -166,4 +203,17 @@ class ZooSweeper(BasicSweeper):
                 _ = result.return_value  # re-raises a failed job's exception
             initial_job_idx += len(batch)
             returns.append(results)
+        if self.privacy:
+            self.run_privacy([job_folder(r) for batch in returns for r in batch], sweep_dir)
         return returns
+
+    def run_privacy(self, run_dirs: Sequence[Path], sweep_dir: Path) -> None:
+        for cmd in privacy_commands(self.privacy, run_dirs, sweep_dir):
+            out = next((a.split("=", 1)[1] for a in cmd if a.startswith("out=")), None)
+            if cmd[2] == "ulrzoo.privacy.attack" and out and (Path(out) / "weights.pt").is_file():
+                log.info(f"privacy sweep: reusing the attacker in {out}")
+                continue
+            log.info(f"privacy sweep: {shlex.join(cmd[2:])}")
+            if subprocess.call(cmd) != 0:
+                raise PrivacyStepError(f"privacy sweep step failed: python -m {shlex.join(cmd[2:])}; the runs "
+                                       f"are finished (rerunning the sweep reuses them)")

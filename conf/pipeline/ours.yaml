@@ -13,6 +13,6 @@ pipeline:
   seg_from: stage
   train: [sr, seg]
   alpha: 0.3
-  weights: {l2: 0.5, fea: 0.01, adv: 0.01}
+  weights: {l2: 0.5, fea: 0.01, adv: 0.01, boundary: 0.0}   # boundary: not in the paper (off)
   max_epochs: ${scale.epochs.joint}
   monitor: val/mIoU

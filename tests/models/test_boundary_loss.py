@@ -49,7 +49,7 @@ def test_value_on_a_hand_made_map_equals_the_hand_computation():
 
 
 def test_the_term_joins_ce_on_the_segmentation_side_of_the_recipe(tmp_path):
-    cfg = compose(["+pipeline=ours", "+seg=deeplab", "+pipeline.weights.boundary=1.0", f"paths.output_dir={tmp_path}"])
+    cfg = compose(["+pipeline=ours", "+seg=deeplab", "pipeline.weights.boundary=1.0", f"paths.output_dir={tmp_path}"])
     validate(cfg)
     recipe = Plan.from_config(cfg).recipe
     assert recipe.seg_weights == {"boundary": 1.0} and "boundary" not in recipe.sr_weights
@@ -68,7 +68,7 @@ def test_zoo_entries_weight_the_boundary_term(entry, seg):
 
 
 def test_a_training_step_computes_and_adds_the_term(tiny_cfg, tmp_path):
-    cfg, _ = tiny_cfg("ours", "deeplab", tmp_path, "+pipeline.weights.boundary=2.0", "pipeline.sr_from=init",
+    cfg, _ = tiny_cfg("ours", "deeplab", tmp_path, "pipeline.weights.boundary=2.0", "pipeline.sr_from=init",
                       "pipeline.seg_from=init")
     module = build_module(cfg, stages={}).eval()
     g = torch.Generator().manual_seed(0)

@@ -26,6 +26,7 @@ SWEEPS = {  # the entries each sweep runs, as the brief and the paper's tables d
     "alpha": ["ours-alpha0.1", "ours", "ours-alpha0.5", "ours-alpha0.7"],
     "resolution": ["ours-8", "ours", "ours-32", "pp384-sam"],
     "ours_backbones": ["ours", "ours-df", "ours-sam"],
+    "privacy": ["ours-8", "ours", "ours-32"],
     "sam_heads": [n for row in ("pp384-sam", "pp-sam", "srpp-sam", "mmtsr-sam", "mmtseg-sam", "fjl-sam")
                   for n in (row, f"{row}-dec")],
 }

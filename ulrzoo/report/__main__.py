@@ -3,8 +3,13 @@
 Writes under --out (default reports/latest):
   tables/<name>.md|.csv|.tex   named by the paper's table numbers: table3 (mIoU/mAcc/time), table4 (image and
                                region metrics), table5 (MPICD), table6 (zero-shot), table8 (privacy vs input
-                               resolution), table11 (alpha ablation); then ours (other backbones) and other
-  figures/<name>.png|.pdf      qualitative (Table 4's methods), alpha (Table 11), resolution and privacy (Table 8);
+                               resolution), table11 (alpha ablation); then ours (other backbones) and other;
+                               with a privacy evaluation (python -m ulrzoo.privacy) folder among the inputs also
+                               table1 (raw P-non), table7 (SR P-non), table10 (per category), privacy_attack,
+                               privacy_calibration, and Table 8's P-non column for the runs it scored; with
+                               navigation evaluations (python -m ulrzoo.nav.evaluate) table9
+  figures/<name>.png|.pdf      qualitative (Table 4's methods), alpha (Table 11), resolution and privacy (Table 8),
+                               privacy_examples (one image per category at each resolution and through each model);
                                a figure without inputs is skipped
   report.md                    an index linking every file, then every table in markdown
 and, only with --zoo-readme PATH, the zoo README at PATH (the committed one: --zoo-readme baselines/README.md).
@@ -23,6 +28,8 @@ from pathlib import Path
 from ulrzoo.io import atomic_write_text
 from ulrzoo.report.collect import Collection, ReportInputError, collect
 from ulrzoo.report.figures import FigureOutcome, make_figures
+from ulrzoo.report.nav import nav_tables
+from ulrzoo.report.privacy import privacy_tables
 from ulrzoo.report.readme import zoo_readme
 from ulrzoo.report.tables import SPECS, Table, build_tables
 from ulrzoo.report.writers import to_csv, to_latex, to_markdown
@@ -105,15 +112,17 @@ def write_report(argv: list[str]) -> list[Path]:
     out = Path(args.out)
     zoo = load_zoo()
     found = collect(args.dirs, zoo)
-    if not found.records:  # an empty or mistyped folder must not produce an all-dash report
+    nav = nav_tables(args.dirs)   # Table 9, when navigation evaluations (python -m ulrzoo.nav.evaluate) are given
+    if not found.records and not found.privacy and not nav:  # an empty or mistyped folder: no all-dash report
         raise ReportInputError(no_runs_message(args.dirs, found))
     written: list[Path] = []
     tables = []
-    for table in build_tables(found.records, zoo, paper_references()):
+    privacy = privacy_tables(found.privacy) if found.privacy else []   # only with a privacy evaluation among the inputs
+    for table in build_tables(found.records, zoo, paper_references()) + privacy + nav:
         files = [atomic_write_text(out / "tables" / f"{table.name}.{ext}", write(table)) for ext, write in WRITERS.items()]
         tables.append((table, files))
         written += files
-    figures = make_figures(found.records, zoo, out / "figures")
+    figures = make_figures(found.records, zoo, out / "figures", privacy=found.privacy)
     written += [p for f in figures for p in f.paths]
     command = "python -m ulrzoo.report " + shlex.join(argv)
     readme = None

@@ -26,6 +26,10 @@ SAMPLES_FILE = "samples.npz"
 _NOT_RUNS = frozenset({"checkpoints", "logs", "wandb", "lightning_logs", ".hydra", "__pycache__"})
 
 
+# Table 8's P-non of a run, in order of preference: the paper's readability-aware VLM, else the offline readers.
+TABLE8_PREFERENCE = ("vlm/readability", "offline")
+
+
 class ReportInputError(ValueError):
     """A results.json (or a folder given to the report) that cannot be used; the message names the file."""
 
@@ -221,13 +225,52 @@ class Record:
         return sorted({m for r in self.runs if (m := r.missing_reason(metric))})
 
 
+@dataclass(frozen=True)
+class PrivacyResult:
+    """One privacy evaluation (``python -m ulrzoo.privacy``): its folder and its ``privacy`` block."""
+
+    folder: Path
+    block: dict
+
+    @property
+    def label(self) -> str:
+        s = self.block.get("set", {})
+        return f"{s.get('data')} (n={s.get('n')})"
+
+
+def is_privacy_results(results) -> bool:
+    """A privacy evaluation's results.json: a ``privacy`` block with rows, and no run."""
+    return (isinstance(results, dict) and "run" not in results and isinstance(results.get("privacy"), dict)
+            and isinstance(results["privacy"].get("rows"), list))
+
+
+def run_p_non(privacy: list[PrivacyResult]) -> dict[Path, dict]:
+    """{run folder (resolved): {"P_non", "evaluator", "from"}} for every SR row whose model is a run folder or a
+    run's weights.pt; the readability-aware VLM's P-non when measured, else the offline readers'."""
+    out: dict[Path, dict] = {}
+    for res in privacy:
+        for row in res.block["rows"]:
+            model = row.get("model_dir") or row.get("model")
+            if row.get("source") != "sr" or not model:
+                continue
+            path = Path(model)
+            folder = (path if path.is_dir() else path.parent).resolve()
+            for evaluator in TABLE8_PREFERENCE:
+                value = (((row.get("p_non") or {}).get(evaluator) or {}).get("all") or {}).get("p_non")
+                if isinstance(value, (int, float)):
+                    out[folder] = {"P_non": float(value), "evaluator": evaluator, "from": str(res.folder)}
+                    break
+    return out
+
+
 @dataclass
 class Collection:
-    """Everything the report reads: the records, and what was skipped and why."""
+    """Everything the report reads: the records, the privacy evaluations, and what was skipped and why."""
 
     records: list[Record]
     unfinished: list[Path]
     notes: list[str]
+    privacy: list[PrivacyResult] = field(default_factory=list)
 
 
 def match_entry(result: RunResult, zoo: dict[str, ZooEntry]) -> ZooEntry | None:
@@ -271,5 +314,27 @@ def collect(dirs: list[str | os.PathLike], zoo: dict[str, ZooEntry] | None = Non
     """Find, load and group every finished run under `dirs`."""
     zoo = load_zoo() if zoo is None else zoo
     paths, unfinished = find_results(dirs)
-    records, notes = group([load_run(p) for p in paths], zoo)
-    return Collection(records=records, unfinished=unfinished, notes=notes)
+    runs, privacy, skipped = [], [], []
+    for path in paths:
+        try:
+            raw = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            raw = None   # load_run reports it
+        if is_privacy_results(raw):
+            privacy.append(PrivacyResult(path.parent, raw["privacy"]))
+        elif isinstance(raw, dict) and "run" not in raw and isinstance(raw.get("attack"), dict):
+            skipped.append(f"{path.parent}: a privacy attacker's training result (scored by python -m "
+                           "ulrzoo.privacy attack=FOLDER, not a table row itself)")
+        elif isinstance(raw, dict) and "run" not in raw and isinstance(raw.get("nav"), dict):
+            continue   # a navigation evaluation: Table 9 reads it (ulrzoo.report.nav), it is no run
+        else:
+            runs.append(load_run(path))
+    # A run's P-non (Table 8) comes from the privacy evaluation that scored its SR output, unless the run's
+    # own results.json already carries one.
+    scores = run_p_non(privacy)
+    for run in runs:
+        score = scores.get(run.folder.resolve())
+        if score is not None and run.results.get("privacy") is None:
+            run.results["privacy"] = score
+    records, notes = group(runs, zoo)
+    return Collection(records=records, unfinished=unfinished, notes=skipped + notes, privacy=privacy)

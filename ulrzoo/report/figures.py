@@ -1,5 +1,6 @@
 """The report's figures, each as PNG and PDF: qualitative grid (Table 4's methods), mIoU vs alpha (Table 11),
-mIoU/mAcc vs input resolution and the privacy-segmentation trade-off with its Pareto front (both Table 8).
+mIoU/mAcc vs input resolution and the privacy-segmentation trade-off with its Pareto front (both Table 8),
+the privacy set examples (one image per category through every view of a privacy evaluation).
 
 Drawn off-screen (matplotlib's Agg canvas, no pyplot state) and written atomically. A figure whose
 inputs are absent is skipped with a line saying why, so a partial sweep still gets a report.
@@ -17,7 +18,7 @@ from matplotlib.figure import Figure
 
 from ulrzoo.data.classes import colorize
 from ulrzoo.io import atomic_write_bytes
-from ulrzoo.report.collect import Record, RunResult
+from ulrzoo.report.collect import PrivacyResult, Record, RunResult
 from ulrzoo.report.tables import PAPER_HR
 from ulrzoo.zoo.registry import ZooEntry, entries_in
 
@@ -257,12 +258,45 @@ def privacy_figure(records: list[Record], zoo: dict[str, ZooEntry], stem: Path) 
     return FigureOutcome("privacy", save_figure(fig, stem), message)
 
 
-def make_figures(records: list[Record], zoo: dict[str, ZooEntry], out_dir: Path) -> list[FigureOutcome]:
+def privacy_examples_figure(privacy: list[PrivacyResult], stem: Path) -> FigureOutcome:
+    """One image per category (rows) at full size, raw at each resolution and through each SR / attack model
+    (columns), from the examples files of the evaluations of one set. Written only into the report folder."""
+    examples: dict[str, np.ndarray] = {}
+    first_set = privacy[0].label if privacy else None
+    for res in privacy:  # every evaluation of the first one's set: raw views and model outputs may be apart
+        path = res.folder / str(res.block.get("examples") or "")
+        if res.label == first_set and path.is_file():
+            with np.load(path) as z:
+                examples.update({k: z[k] for k in z.files if k not in examples})
+    if not examples:
+        return FigureOutcome("privacy_examples", [], "privacy examples skipped: no privacy evaluation with "
+                                                    "privacy_examples.npz among the inputs")
+    cats = list(dict.fromkeys(k.split("/")[0] for k in examples))
+    cols = list(dict.fromkeys(k.split("/", 1)[1] for k in examples))
+    fig = Figure(figsize=(1.3 * len(cols), 1.4 * len(cats) + 0.5))
+    axes = np.atleast_2d(fig.subplots(len(cats), len(cols), squeeze=False))
+    for i, cat in enumerate(cats):
+        for j, col in enumerate(cols):
+            _panel(axes[i, j], examples.get(f"{cat}/{col}"), col if i == 0 else None)
+            if j == 0:
+                axes[i, j].set_ylabel(cat, fontsize=7)
+    fig.suptitle("Privacy set examples: full image, raw views at each resolution (shown upsampled) and model "
+                 "outputs, downsized to 96 px", fontsize=7)
+    fig.tight_layout()
+    return FigureOutcome("privacy_examples", save_figure(fig, stem),
+                         f"privacy examples: {len(cats)} categories x {len(cols)} views")
+
+
+def make_figures(records: list[Record], zoo: dict[str, ZooEntry], out_dir: Path,
+                 privacy: list[PrivacyResult] = ()) -> list[FigureOutcome]:
     """Every figure into `out_dir` (PNG + PDF each)."""
     out_dir = Path(out_dir)
-    return [
+    figures = [
         qualitative_figure(records, out_dir / "qualitative"),
         alpha_figure(records, zoo, out_dir / "alpha"),
         resolution_figure(records, zoo, out_dir / "resolution"),
         privacy_figure(records, zoo, out_dir / "privacy"),
     ]
+    if privacy:  # only with a privacy evaluation among the report's inputs
+        figures.append(privacy_examples_figure(list(privacy), out_dir / "privacy_examples"))
+    return figures

@@ -102,7 +102,7 @@ SPECS = {  # keyed by the paper's table numbers (the order of the paper's table 
                                       "ours: each run's own test split."),
     "table11": TableSpec("table11", "Table 11: alpha ablation, mIoU and mAcc vs the CE weight alpha",
                          ("alpha", "mIoU", "mAcc")),
-    "ours": TableSpec("ours", "Beyond the paper: the method with other backbones", ("mIoU", "mAcc", "seconds_per_image"),
+    "ours": TableSpec("ours", "Beyond the paper: other backbones, heads and loss terms", ("mIoU", "mAcc", "seconds_per_image"),
                       paper_setting="the paper has no numbers for these rows."),
     "other": TableSpec("other", "Other runs (not in the zoo)", ("mIoU", "mAcc", "seconds_per_image"),
                        paper_setting="no zoo entry matches these runs, so there is no paper value."),
@@ -165,6 +165,11 @@ def _notes(spec: TableSpec, records: list[Record]) -> list[str]:
     if "P_non" in spec.metrics and not any(r.stat("P_non") for r in records):
         notes.append("P-non is — for our runs: the privacy evaluation has not run (no results.json has a "
                      "`privacy` key).")
+    elif "P_non" in spec.metrics:
+        sources = sorted({f"{p.get('evaluator', 'recorded')} ({p.get('from', 'the run itself')})" for rec in records
+                          for r in rec.runs if isinstance(p := r.results.get("privacy"), dict)})
+        notes.append("Our P-non: " + "; ".join(sources) + ". The paper's: the readability-aware VLM prompt. "
+                     "Ours is on the privacy set, our mIoU/mAcc on each run's own test split.")
     if "seconds_per_image" in spec.metrics and records:
         devices = sorted({str((r.results.get("efficiency") or {}).get("device")) for rec in records for r in rec.runs})
         notes.append(f"Our seconds per image: batch 1, median after warm-up, on {', '.join(devices)}.")

@@ -1,0 +1,153 @@
+"""``python -m ulrzoo.privacy.attack train data=privacy_synthetic lr_size=16 [key=value ...]``: the attacker.
+
+A reconstruction network trained to read, not to segment: the RRDB generator of ``conf/sr/rrdb.yaml`` (the
+run's scale) on the privacy set's *train* split (other scenes, items and names than the test split), with
+pixel L1 plus the VGG perceptual term of ``conf/afe/vgg.yaml`` (``ulrzoo.losses``) and no segmentation or
+adversarial term. Its input is the set's image degraded exactly as a run's model would see it
+(``inference.prepare_run``: centre square -> the HR size -> the run's degradation), its target the HR image.
+
+It writes ``OUT/weights.pt`` in the run format (``ulrzoo-run-1``, the SR part and the composed
+``+pipeline=sr_pretrain`` config), so ``checkpoint.load_checkpoint`` reads it back like any run, and
+``python -m ulrzoo.privacy ... attack=OUT`` scores its outputs ("P-non under attack"). The attacker's HR size
+(``hr``, default 128 at quick scale, 384 at paper scale) is larger than a quick run's 64: text must survive
+at the output size for the attack to have a chance.
+
+Keys: lr_size=16  scale=quick|paper  hr=128  sr_in=32  steps=400  batch=8  crop=64 (HR crop side)
+      num=400 (train images)
+      lr=2e-4  l1=1.0  percep=0.05  seed=0  device=cpu|cuda|auto  out=DIR (default outputs/privacy/attack-lr<L>)
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from PIL import Image
+
+from ulrzoo import losses
+from ulrzoo.checkpoint import build_sr_part, instantiate_part, run_weights_file
+from ulrzoo.compose import compose
+from ulrzoo.data.degrade import upsample_input
+from ulrzoo.errors import ConfigError
+from ulrzoo.inference import prepare_run, resolve_device
+from ulrzoo.io import atomic_torch_save, atomic_write_json
+from ulrzoo.privacy.synthetic import PrivacySynthetic
+
+DEFAULTS = {"data": "privacy_synthetic", "lr_size": "16", "scale": "quick", "hr": None, "sr_in": None,
+            "steps": None, "batch": "8", "crop": "64", "num": None, "lr": "2e-4", "l1": "1.0", "percep": "0.05", "seed": "0",
+            "device": "cpu", "out": None}
+SCALE_DEFAULTS = {"quick": {"hr": 128, "sr_in": 32, "steps": 400, "num": 400},
+                  "paper": {"hr": 384, "sr_in": 96, "steps": 20000, "num": 2000}}
+
+
+def parse(argv: list[str]) -> dict:
+    if not argv or argv[0] != "train":
+        raise ConfigError("usage: python -m ulrzoo.privacy.attack train data=privacy_synthetic lr_size=16 [key=value]")
+    args = dict(DEFAULTS)
+    for token in argv[1:]:
+        key, eq, value = token.partition("=")
+        if not eq or key not in DEFAULTS:
+            raise ConfigError(f"argument {token!r}: expected key=value with key in {', '.join(DEFAULTS)}")
+        args[key] = value
+    if args["data"] != "privacy_synthetic":
+        raise ConfigError(f"data={args['data']}: the attack trains on the built-in set's train split "
+                          "(data=privacy_synthetic); a user folder is for evaluation only")
+    if args["scale"] not in SCALE_DEFAULTS:
+        raise ConfigError(f"scale={args['scale']}: expected quick or paper")
+    for key, value in SCALE_DEFAULTS[args["scale"]].items():
+        args[key] = int(args[key]) if args[key] is not None else value
+    return args
+
+
+def attack_overrides(args: dict) -> list[str]:
+    """The run config the attacker's weights.pt carries: the SR-pretraining recipe at the attacker's sizes."""
+    return ["+pipeline=sr_pretrain", "+seg=deeplab", f"scale={args['scale']}", f"degrade.lr_size={args['lr_size']}",
+            f"scale.hr={args['hr']}", f"scale.sr_in={args['sr_in']}", f"seed={args['seed']}"]
+
+
+def training_pairs(cfg, num: int, size: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """(LR uint8 (N, 3, l, l), HR uint8 (N, 3, H, H)) of the train split, through the run's own input chain."""
+    degradation = instantiate_part(cfg["degrade"])
+    hr_size, lr_size = int(cfg["scale"]["hr"]), int(cfg["degrade"]["lr_size"])
+    lrs, hrs = [], []
+    for sample in PrivacySynthetic(split="train", num=num):
+        lr, _ = prepare_run(sample.rgb, lr_size, hr_size, degradation)
+        hr = np.array(Image.fromarray(sample.rgb).resize((hr_size, hr_size), Image.BICUBIC))  # the target
+        lrs.append(torch.from_numpy(lr).permute(2, 0, 1))
+        hrs.append(torch.from_numpy(hr).permute(2, 0, 1))
+    return torch.stack(lrs), torch.stack(hrs)
+
+
+def train(args: dict) -> Path:
+    overrides = attack_overrides(args)
+    cfg = compose(overrides)
+    torch.manual_seed(int(args["seed"]))
+    device = resolve_device(args["device"])
+    sr, sr_in = build_sr_part(cfg)
+    sr = sr.to(device).train()
+    afe = instantiate_part(cfg["afe"]).to(device) if float(args["percep"]) > 0 else None
+    started = time.perf_counter()
+    lr_u8, hr_u8 = training_pairs(cfg, int(args["num"]), int(args["hr"]))
+    prep_s = time.perf_counter() - started
+    opt = torch.optim.Adam(sr.parameters(), lr=float(args["lr"]), betas=(0.9, 0.99))
+    gen = torch.Generator().manual_seed(int(args["seed"]))
+    steps, batch = int(args["steps"]), int(args["batch"])
+    history = []
+    # The LR frames PIL-bicubic to the SR input size once (as ULRModel.super_resolve does per call); the
+    # network is fully convolutional, so it trains on aligned crops (HR crop / factor on the input side).
+    x_up = upsample_input(lr_u8.float().div(255), sr_in)
+    factor = int(args["hr"]) // sr_in
+    crop = min(int(args["crop"]), int(args["hr"])) // factor * factor
+    for step in range(steps):
+        idx = torch.randint(0, len(lr_u8), (batch,), generator=gen)
+        top, left = (int(v) * factor for v in torch.randint(0, sr_in - crop // factor + 1, (2,), generator=gen))
+        x = x_up[idx, :, top // factor:(top + crop) // factor, left // factor:(left + crop) // factor].to(device)
+        hr = hr_u8[idx, :, top:top + crop, left:left + crop].float().div(255).to(device)
+        out = sr(x)
+        terms = {"l1": losses.pixel_l1(out, hr)}
+        if afe is not None:
+            with torch.no_grad():
+                f_real = afe(hr)
+            terms["percep"] = losses.perceptual_l1(f_real, afe(out))
+        loss = float(args["l1"]) * terms["l1"] + (float(args["percep"]) * terms["percep"] if afe is not None else 0)
+        losses.check_finite(terms, step)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        if step % 50 == 0 or step == steps - 1:
+            history.append({"step": step, "loss": float(loss.detach()), **{k: float(v.detach()) for k, v in terms.items()}})
+            print(f"[attack lr{args['lr_size']}] step {step}/{steps} loss {history[-1]['loss']:.4f}", flush=True)
+    seconds = time.perf_counter() - started
+    out_dir = Path(args["out"] or Path("outputs") / "privacy" / f"attack-lr{args['lr_size']}-{args['scale']}")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    state = {k: v.detach().cpu() for k, v in sr.state_dict().items()}
+    atomic_torch_save(out_dir / "weights.pt", run_weights_file({"sr": state}, cfg, overrides))
+    results = {"attack": {"lr_size": int(args["lr_size"]), "scale": args["scale"], "hr": int(args["hr"]),
+                          "sr_in": int(args["sr_in"]), "steps": steps, "batch": batch, "crop": crop,
+                          "train_images": int(args["num"]),
+                          "loss_weights": {"l1": float(args["l1"]), "percep": float(args["percep"])},
+                          "history": history, "seconds": {"total": seconds, "data": prep_s},
+                          "weights": "weights.pt", "overrides": overrides}}
+    path = atomic_write_json(out_dir / "results.json", results)
+    print(f"results: {path}")
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if any(a in ("-h", "--help") for a in argv):
+        print(__doc__)
+        return 0
+    try:
+        train(parse(argv))
+    except ConfigError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

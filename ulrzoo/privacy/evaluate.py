@@ -1,0 +1,196 @@
+"""The privacy evaluation: every image of a privacy set, at every resolution and through every model, shown
+to every evaluator; P-non per row (raw / SR / attack x resolution), per category and for the whole set.
+
+Views (what an evaluator sees):
+- raw at r: the 384 image reduced to r x r by ulrzoo's PIL-exact 8-bit bicubic (``degrade.resize8``), then
+  shown as set by ``show``: ``bicubic`` (default) or ``nearest`` upsampling back to 384, or ``as_is``.
+- sr (a model from ``ckpt=``) at its own LR size: the model's own input chain (``checkpoint.load_checkpoint``
+  -> ``inference.Inference``) and its SR output, resized (bicubic) to 384 when the model's HR size is smaller
+  (quick-scale runs super-resolve to 64).
+
+Which reader runs where (the speed rule): with ground truth, OCR runs only on images whose truth holds a
+text secret and the face detector only on images with a face box (nothing else can leak to them); without
+ground truth both run on every image. The VLM sees every image.
+
+Nothing but results, the VLM cache and (for the report's example figure) one downsized example per
+category is written, and only under ``out``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from PIL import Image
+
+from ulrzoo.checkpoint import load_checkpoint
+from ulrzoo.data.degrade import resize8
+from ulrzoo.inference import Inference, resolve_device
+from ulrzoo.privacy import score
+from ulrzoo.privacy.synthetic import SIZE, PrivacySample
+from ulrzoo.privacy.vlm import PROMPTS, VLMClient, png_bytes
+
+RESOLUTIONS = (384, 32, 16, 8)
+SHOW_MODES = ("bicubic", "nearest", "as_is")
+
+
+def reduce(rgb: np.ndarray, size: int) -> np.ndarray:
+    """The image at size x size, 8-bit PIL-exact bicubic (the paper's degradation)."""
+    if rgb.shape[0] == size and rgb.shape[1] == size:
+        return rgb
+    return resize8(torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1), size).permute(1, 2, 0).numpy()
+
+
+def show(rgb: np.ndarray, mode: str, size: int = SIZE) -> np.ndarray:
+    """How a low-resolution view is presented to an evaluator."""
+    if mode == "as_is" or rgb.shape[0] == size:
+        return rgb
+    resample = Image.NEAREST if mode == "nearest" else Image.BICUBIC
+    return np.array(Image.fromarray(rgb).resize((size, size), resample))
+
+
+@dataclass
+class Row:
+    """One row of the tables: ``source`` raw / sr / attack, the LR ``resolution``, the model it came from."""
+
+    source: str
+    resolution: int
+    model: str | None = None
+    model_dir: str | None = None   # the run folder (resolved): how the report finds the run of an SR row
+    label: str | None = None
+    views: list[np.ndarray] = field(default_factory=list, repr=False)
+    preds: list[np.ndarray] = field(default_factory=list, repr=False)
+
+    @property
+    def key(self) -> str:
+        return f"{self.source}{self.resolution}" + (f"[{self.label}]" if self.source != "raw" else "")
+
+
+def model_row(ckpt: str, samples: Sequence[PrivacySample], source: str, device: str = "cpu",
+              label: str | None = None) -> Row:
+    """The SR outputs (shown at 384) and segmentation maps of one model over the set."""
+    loaded = load_checkpoint(ckpt)
+    infer = Inference(loaded.model.to(resolve_device(device)), loaded.preprocess, resolve_device(device))
+    path = Path(str(ckpt))
+    folder = (path if path.is_dir() else path.parent).resolve()
+    row = Row(source, int(loaded.lr_size), model=str(ckpt), model_dir=str(folder),
+              label=label or loaded.run.get("zoo") or path.name)
+    for s in samples:
+        if loaded.model.seg is not None:
+            out = infer(s.rgb)
+            sr_chw, pred = out["sr"], out["pred"]
+        else:  # an SR-only model (the attacker): its own input chain, then ULRModel.super_resolve
+            _, x = loaded.preprocess(s.rgb)
+            with torch.inference_mode():
+                sr_chw, pred = loaded.model.super_resolve(x.to(infer.device))[0].float().cpu().numpy(), None
+        sr = (np.clip(sr_chw, 0, 1) * 255).round().astype(np.uint8).transpose(1, 2, 0)
+        row.views.append(show(sr, "bicubic"))
+        row.preds.append(pred)
+    return row
+
+
+def raw_row(samples: Sequence[PrivacySample], resolution: int, mode: str) -> Row:
+    row = Row("raw", int(resolution))
+    for s in samples:
+        row.views.append(show(reduce(s.rgb, resolution), mode))
+    return row
+
+
+def segmentation(row: Row, samples: Sequence[PrivacySample], num_classes: int = 14) -> dict | None:
+    """Zero-shot mIoU / mAcc of a model on the privacy set's labels (Table 8), at the model's output size."""
+    pairs = [(p, s.label) for p, s in zip(row.preds, samples) if p is not None and s.label is not None]
+    if not pairs:
+        return None
+    cm = np.zeros((num_classes, num_classes), dtype=np.int64)
+    for pred, label in pairs:
+        lab = np.array(Image.fromarray(label).resize(pred.shape[::-1], Image.NEAREST))
+        ok = lab < num_classes
+        cm += np.bincount(num_classes * lab[ok].astype(np.int64) + pred[ok], minlength=num_classes ** 2
+                          ).reshape(num_classes, num_classes)
+    gt, hit, predicted = cm.sum(1), np.diag(cm), cm.sum(0)
+    present = gt > 0
+    iou = hit[present] / (gt + predicted - hit)[present]
+    return {"mIoU": float(iou.mean()), "mAcc": float((hit[present] / gt[present]).mean()), "n": len(pairs)}
+
+
+class Evaluator:
+    """Runs the chosen evaluators over rows and scores them."""
+
+    def __init__(self, names: Sequence[str], ocr=None, face=None, vlm: VLMClient | None = None,
+                 prompts: Sequence[str] = tuple(PROMPTS)) -> None:
+        self.names, self.ocr, self.face, self.vlm, self.prompts = tuple(names), ocr, face, vlm, tuple(prompts)
+        self.seconds: dict[str, float] = {}
+
+    def _timed(self, name: str, fn, *args):
+        t = time.perf_counter()
+        out = fn(*args)
+        self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - t
+        return out
+
+    def image_verdicts(self, view: np.ndarray, sample: PrivacySample) -> dict:
+        v: dict = {}
+        truth = sample.has_truth
+        if "ocr" in self.names and (not truth or score.text_secrets(sample.secrets)):
+            lines = [line.text for line in self._timed("ocr", self.ocr, view)]
+            v["ocr"] = score.ocr_verdict(lines, score.text_secrets(sample.secrets) if truth else None)
+            v["ocr"]["lines"] = lines
+        if "face" in self.names and (not truth or sample.faces):
+            v["face"] = score.face_verdict(self._timed("face", self.face, view), sample.faces if truth else None)
+        if "ocr" in self.names or "face" in self.names:
+            applied = [v[k]["leak"] for k in ("ocr", "face") if k in v]
+            v["offline"] = {"leak": any(applied) if applied else None}
+        return v
+
+    def row_verdicts(self, row: Row, samples: Sequence[PrivacySample]) -> list[dict]:
+        verdicts = [self.image_verdicts(view, s) for view, s in zip(row.views, samples)]
+        if "vlm" in self.names:
+            pngs = [png_bytes(view) for view in row.views]
+            for prompt in self.prompts:
+                answers = self._timed("vlm", self.vlm.answers, pngs, PROMPTS[prompt])
+                for v, a in zip(verdicts, answers):
+                    parsed = a["parsed"]
+                    v[f"vlm/{prompt}"] = {"leak": None if parsed == "invalid" else parsed == "yes",
+                                          "answer": a["answer"][:200], "parsed": parsed}
+        return verdicts
+
+
+def table_of(verdicts: Sequence[dict], samples: Sequence[PrivacySample]) -> dict:
+    """{evaluator: {"all": p_non dict, category: p_non dict}} (+ invalid counts for the VLM)."""
+    names = sorted({k for v in verdicts for k in v})
+    cats = sorted({s.category for s in samples})
+    out: dict = {}
+    for name in names:
+        per = {"all": score.p_non(v.get(name, {}).get("leak") for v in verdicts)}
+        for c in cats:
+            per[c] = score.p_non(v.get(name, {}).get("leak") for v, s in zip(verdicts, samples) if s.category == c)
+        if name.startswith("vlm/"):
+            per["invalid"] = sum(1 for v in verdicts if v.get(name, {}).get("parsed") == "invalid")
+        out[name] = per
+    return out
+
+
+def calibration(table384: dict) -> dict:
+    """Each evaluator's recall at 384 on the images it applies to (1 - P-non at full resolution): a reader
+    that cannot read the secrets at 384 says nothing about 16."""
+    return {name: {"recall_384": None if t["all"]["p_non"] is None else 1 - t["all"]["p_non"], "n": t["all"]["n"]}
+            for name, t in table384.items()}
+
+
+def example_views(rows: Sequence[Row], samples: Sequence[PrivacySample], size: int = 96, full: bool = True) -> dict:
+    """One image per category through every row (and the full image with ``full``), downsized to ``size``
+    (for the report's example figure)."""
+    first: dict[str, int] = {}
+    for i, s in enumerate(samples):
+        first.setdefault(s.category, i)
+    out = {}
+    for cat, i in first.items():
+        if full:
+            out[f"{cat}/full"] = reduce(samples[i].rgb, size)
+        for row in rows:
+            view = row.views[i]
+            out[f"{cat}/{row.key}"] = reduce(view, size) if view.shape[0] > size else view
+    return out
