@@ -159,19 +159,32 @@ def privacy_commands(privacy: Any, run_dirs: Sequence[Path], sweep_dir: Path) ->
     return cmds
 
 
+class NavStepError(HydraException):
+    """The navigation step after the sweep's jobs (the 40-trial protocol) failed; its command is named."""
+
+
+def nav_command(nav: Any, run_dirs: Sequence[Path], sweep_dir: Path) -> list[str]:
+    """The step after a navigation sweep's training jobs: the 40-trial protocol of every job's model (and of the
+    ground-truth oracle) in one ``python -m ulrzoo.nav.evaluate`` into ``<sweep dir>/nav``."""
+    return [sys.executable, "-m", "ulrzoo.nav.evaluate", *(f"ckpt={d}" for d in run_dirs),
+            *(["ckpt=oracle"] if nav.get("oracle", True) else []), f"out={sweep_dir / 'nav'}",
+            *map(str, nav.get("eval_args") or [])]
+
+
 class ZooSweeper(BasicSweeper):
     """Runs zoo entries: jobs = entries x the command line's grid, launched by the configured launcher.
 
     With ``privacy`` set (sweeps/sweep/privacy.yaml), the jobs are followed by the privacy steps of
     :func:`privacy_commands`, each a subprocess (they are not Hydra jobs of this app: other CLIs, and the
-    evaluation needs every job's model at once); an attacker whose ``weights.pt`` exists is reused.
+    evaluation needs every job's model at once); an attacker whose ``weights.pt`` exists is reused. With
+    ``nav`` set (sweeps/sweep/nav.yaml), by :func:`nav_command`: the navigation protocol of every job's model.
     """
 
     def __init__(self, entries: Sequence[str] | None = None, max_batch_size: int | None = None,
-                 params: dict[str, str] | None = None, privacy: Any = None) -> None:
+                 params: dict[str, str] | None = None, privacy: Any = None, nav: Any = None) -> None:
         super().__init__(max_batch_size=max_batch_size, params=params)
         self.entries = [str(e) for e in (entries or [])]
-        self.privacy = privacy
+        self.privacy, self.nav = privacy, nav
 
     def validate_batch_is_legal(self, batch: Sequence[Sequence[str]]) -> None:
         """Compose every job (as Hydra's basic sweeper does) and refuse DDP jobs."""
@@ -205,7 +218,16 @@ class ZooSweeper(BasicSweeper):
             returns.append(results)
         if self.privacy:
             self.run_privacy([job_folder(r) for batch in returns for r in batch], sweep_dir)
+        if self.nav:
+            self.run_nav([job_folder(r) for batch in returns for r in batch], sweep_dir)
         return returns
+
+    def run_nav(self, run_dirs: Sequence[Path], sweep_dir: Path) -> None:
+        cmd = nav_command(self.nav, run_dirs, sweep_dir)
+        log.info(f"nav sweep: {shlex.join(cmd[2:])}")
+        if subprocess.call(cmd) != 0:
+            raise NavStepError(f"nav sweep step failed: python -m {shlex.join(cmd[2:])}; the runs are finished "
+                               "(rerunning the sweep reuses them)")
 
     def run_privacy(self, run_dirs: Sequence[Path], sweep_dir: Path) -> None:
         for cmd in privacy_commands(self.privacy, run_dirs, sweep_dir):

@@ -27,6 +27,7 @@ SWEEPS = {  # the entries each sweep runs, as the brief and the paper's tables d
     "resolution": ["ours-8", "ours", "ours-32", "pp384-sam"],
     "ours_backbones": ["ours", "ours-df", "ours-sam"],
     "privacy": ["ours-8", "ours", "ours-32"],
+    "nav": ["fjl-deep", "mmtseg-df", "ours", "pp384-sam"],
     "sam_heads": [n for row in ("pp384-sam", "pp-sam", "srpp-sam", "mmtsr-sam", "mmtseg-sam", "fjl-sam")
                   for n in (row, f"{row}-dec")],
 }
