@@ -59,7 +59,9 @@ def test_paper_scale_sets_every_value_of_the_paper():
     assert (c["scale"]["hr"], c["degrade"]["lr_size"], c["scale"]["sr_in"]) == (384, 16, 96)
     assert (c["sr"]["num_block"], c["sr"]["num_feat"], c["sr"]["growth"], c["sr"]["scale"]) == (23, 64, 32, 4)
     assert (c["seg"]["encoder_depth"], c["seg"]["output_stride"]) == (101, 16)
-    assert c["pipeline"]["weights"] == {"l2": 0.5, "fea": 0.01, "adv": 0.01} and c["pipeline"]["alpha"] == 0.3
+    weights = c["pipeline"]["weights"]   # the paper's three terms; ulrzoo's boundary term is declared, and off
+    assert {k: w for k, w in weights.items() if w} == {"l2": 0.5, "fea": 0.01, "adv": 0.01} and weights["boundary"] == 0
+    assert c["pipeline"]["alpha"] == 0.3
     assert c["optim"] == {"_target_": "torch.optim.Adam", "_partial_": True, "lr": 1e-4, "betas": [0.9, 0.999],
                           "weight_decay": 0.0}
     assert c["scale"]["batch_size"] == 16 and c["trainer"]["max_epochs"] == 100
