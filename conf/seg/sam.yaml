@@ -5,8 +5,9 @@ rgb_only: true
 _target_: ulrzoo.models.sam_adapter.SamAdapterSeg
 num_classes: ${num_classes}
 # img_size: the encoder's internal size; inputs are resized to it and the logits back. The paper's SAM rows take
-#   10.95x PP-Deep's time; vit_b at 384 costs 1.25x DeepLab's FLOPs, vit_b at 1024 (SAM's native grid,
-#   `seg.img_size=1024`) 10.4x, vit_h at 384 9.1x: 1024 fits the paper's timing best (docs/BACKBONES.md).
+#   10.95x PP-Deep's time; vit_b at 384 costs 1.25x DeepLab's FLOPs (1.4x its CPU time), while vit_b at 1024
+#   (SAM's native grid, `seg.img_size=1024`) costs 10.4x and vit_h at 384 (`scale.vit.variant=vit_h`) 9.1x:
+#   either fits the paper's timing, today's default does not (docs/BACKBONES.md).
 img_size: ${scale.hr}
 variant: ${scale.vit.variant}
 embed_dim: ${scale.vit.embed_dim}
