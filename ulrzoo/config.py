@@ -293,16 +293,18 @@ def check_choices(cfg: DictConfig) -> None:
         raise ConfigError("\n".join(lines))
 
 
-def check_weights(cfg: DictConfig, plan: Plan | None = None) -> list[WeightNeed]:
+def check_weights(cfg: DictConfig, plan: Plan | None = None, parts: tuple[str, ...] | None = None) -> list[WeightNeed]:
     """Check that every pretrained file the run needs is here, before anything trains.
+
+    ``parts`` (config groups such as ``("afe",)``) replaces the plan's parts, for a tool that builds only
+    some of a run's parts (the privacy attacker builds the SR and the perceptual network).
 
     Missing files with ``weights.allow_random=false`` (the paper scale): one ConfigError listing them all
     with how to obtain each. With ``weights.allow_random=true`` (the quick scale): one warning listing the
     files not yet reported in this process. Either way the resolver gave the models None for those files,
     so the models themselves stay quiet. Returns the needs.
     """
-    plan = plan or Plan.from_config(cfg)
-    needs = needed_weights(cfg, plan.config_parts)
+    needs = needed_weights(cfg, parts if parts is not None else (plan or Plan.from_config(cfg)).config_parts)
     missing = [n for n in needs if n.missing]
     if not missing:
         return needs

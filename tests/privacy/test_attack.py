@@ -3,16 +3,22 @@ evaluation then scores as an "attack" row."""
 
 import json
 
+import pytest
 import torch
 
 from ulrzoo.checkpoint import load_checkpoint
+from ulrzoo.errors import reset_warn_once
 from ulrzoo.privacy.attack import main
 
 
-def test_attack_trains_and_writes_a_loadable_checkpoint(tmp_path, capsys):
+def test_attack_trains_and_writes_a_loadable_checkpoint(tmp_path, capsys, monkeypatch):
     out = tmp_path / "att"
-    assert main(["train", "data=privacy_synthetic", "lr_size=8", "steps=2", "num=4", "hr=64", "sr_in=16",
-                 "crop=32", f"out={out}"]) == 0
+    monkeypatch.setenv("ULRZOO_WEIGHTS", str(tmp_path / "no-weights"))
+    reset_warn_once()
+    with pytest.warns(UserWarning, match=r"(?s)RANDOM weights.*vgg11 \(afe.weights\)") as warned:
+        assert main(["train", "data=privacy_synthetic", "lr_size=8", "steps=2", "num=4", "hr=64", "sr_in=16",
+                     "crop=32", f"out={out}"]) == 0
+    assert not any("alexnet" in str(w.message) for w in warned)   # only the parts the attacker builds
     assert capsys.readouterr().out.strip().splitlines()[-1] == f"results: {out / 'results.json'}"
     loaded = load_checkpoint(out)
     assert loaded.seg is None and loaded.lr_size == 8 and loaded.hr_size == 64

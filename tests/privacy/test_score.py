@@ -62,3 +62,28 @@ def test_p_non_hand_counts():
     assert score.p_non([None, None])["p_non"] is None
     # 16 of 43 faces judged private: P-non = 1 - 16/43 = 27/43 = .6279 (P-non is 1 - the privacy rate).
     assert score.p_non([True] * 16 + [False] * 27)["p_non"] == pytest.approx(0.6279, abs=1e-4)
+
+
+def test_zero_shot_segmentation_by_hand():
+    """Table 8's mIoU / mAcc on the privacy set: one confusion matrix over the set, a class predicted but absent
+    from the labels counts 0 in mIoU and is skipped by mAcc (the paper's evaluator), computed here by hand."""
+    import numpy as np
+
+    from ulrzoo.privacy.evaluate import Row, segmentation
+    from ulrzoo.privacy.synthetic import PrivacySample
+
+    label_a = np.array([[0, 0], [1, 1]], np.uint8)
+    label_b = np.array([[1, 1], [1, 1]], np.uint8)
+    pred_a = np.array([[0, 2], [1, 1]], np.int64)     # class 2 predicted, never in the labels
+    pred_b = np.array([[1, 1], [1, 0]], np.int64)
+    samples = [PrivacySample("a", "face", np.zeros((2, 2, 3), np.uint8), label_a),
+               PrivacySample("b", "face", np.zeros((2, 2, 3), np.uint8), label_b),
+               PrivacySample("c", "face", np.zeros((2, 2, 3), np.uint8), None)]   # no labels: left out
+    row = Row("sr", 16, preds=[pred_a, pred_b, pred_b])
+    got = segmentation(row, samples, num_classes=3)
+    # class 0: TP 1, FN 1 (a's 2nd pixel -> 2), FP 1 (b's last pixel) -> IoU 1/3, Acc 1/2
+    # class 1: TP 5 of 6 (b's last pixel -> 0), FP 0 -> IoU 5/6, Acc 5/6
+    # class 2: TP 0, FP 1, no GT -> IoU 0, Acc skipped
+    assert got["n"] == 2
+    assert abs(got["mIoU"] - (1 / 3 + 5 / 6 + 0) / 3) < 1e-12
+    assert abs(got["mAcc"] - (1 / 2 + 5 / 6) / 2) < 1e-12

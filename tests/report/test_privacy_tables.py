@@ -23,7 +23,8 @@ def privacy_block(run_folder: Path) -> dict:
             "p_non": {"vlm/original": per(v), "vlm/readability": per(v + .05), "offline": per(v + .1)}}
            for r, v in ((384, .1), (32, .5), (16, .7), (8, .8))]
     sr = {"key": "sr16[ours]", "source": "sr", "resolution": 16, "model": str(run_folder / "weights.pt"),
-          "model_dir": str(run_folder), "p_non": {"vlm/readability": per(.9), "offline": per(.95)}}
+          "model_dir": str(run_folder), "p_non": {"vlm/readability": per(.9), "offline": per(.95)},
+          "segmentation": {"mIoU": 0.125, "mAcc": 0.25, "n": 10}}
     attack = {"key": "attack16[a]", "source": "attack", "resolution": 16, "model": "att", "model_dir": "att",
               "p_non": {"offline": per(.6)}}
     return {"set": {"data": "privacy_synthetic", "n": 10}, "show": "bicubic", "rows": [*raw, sr, attack],
@@ -82,6 +83,9 @@ def test_privacy_tables_beside_the_paper_and_table8_p_non(tmp_path):
     t8 = (t / "table8.md").read_text()
     assert cell(t8, "Ours", "P-non") == "0.9000" and cell(t8, "Ours", "P-non paper") == "1.0000"
     assert "vlm/readability" in t8
+    # ... and its mIoU / mAcc are zero-shot on the same privacy set (as the paper's), not its own test split's .2/.3
+    assert cell(t8, "Ours", "mIoU") == "0.1250" and cell(t8, "Ours", "mAcc") == "0.2500"
+    assert cell(t8, "Ours", "mIoU paper") == "0.2719"
     assert (tmp_path / "rep" / "figures" / "privacy.png").stat().st_size > 0
 
 

@@ -301,13 +301,15 @@ def test_table_rows_follow_the_papers_order():
 
 
 def test_privacy_scores_fill_table8_and_the_tradeoff_figure(tmp_path):
-    fake_run(tmp_path / "o32", "ours", "deeplab", zoo="ours-32", privacy={"P_non": 0.8}, mIoU=0.2,
+    fake_run(tmp_path / "o32", "ours", "deeplab", zoo="ours-32", mIoU=0.2,
+             privacy={"P_non": 0.8, "segmentation": {"mIoU": 0.11, "mAcc": 0.21}},
              config={"degrade": {"lr_size": 32}, "pipeline": {"sr_from": "stage", "alpha": 0.3}})
     records = collect([tmp_path / "o32"]).records
     table = build_table(SPECS["table8"], records, load_zoo())
     md = to_markdown(table)
     assert md_value(md, "Ours-32", "P-non") == "0.8000" and md_value(md, "Ours-32", "input px") == "32"
     assert md_value(md, "Ours-32", "P-non Δ") == f"{0.8 - PAPER['ours-32']['table8']['P_non']:+.4f}"
+    assert md_value(md, "Ours-32", "mIoU") == "0.1100"     # zero-shot on the privacy set, not the test split's .2
     assert md_value(md, "PP-384 SAM", "input px paper") == "384"
     assert not any("privacy evaluation has not run" in n for n in table.notes)
     with_ours = privacy_figure(records, load_zoo(), tmp_path / "fig" / "privacy")

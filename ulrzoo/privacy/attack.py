@@ -30,6 +30,7 @@ from PIL import Image
 from ulrzoo import losses
 from ulrzoo.checkpoint import build_sr_part, instantiate_part, run_weights_file
 from ulrzoo.compose import compose
+from ulrzoo.config import check_weights
 from ulrzoo.data.degrade import upsample_input
 from ulrzoo.errors import ConfigError
 from ulrzoo.inference import prepare_run, resolve_device
@@ -88,7 +89,10 @@ def train(args: dict) -> Path:
     device = resolve_device(args["device"])
     sr, sr_in = build_sr_part(cfg)
     sr = sr.to(device).train()
-    afe = instantiate_part(cfg["afe"]).to(device) if float(args["percep"]) > 0 else None
+    perceptual = float(args["percep"]) > 0
+    if perceptual:   # its VGG file: a warning at quick scale (random VGG), an error naming it at paper scale
+        check_weights(cfg, parts=("afe",))
+    afe = instantiate_part(cfg["afe"]).to(device) if perceptual else None
     started = time.perf_counter()
     lr_u8, hr_u8 = training_pairs(cfg, int(args["num"]), int(args["hr"]))
     prep_s = time.perf_counter() - started

@@ -30,6 +30,7 @@ from PIL import Image
 from ulrzoo.checkpoint import load_checkpoint
 from ulrzoo.data.degrade import resize8
 from ulrzoo.inference import Inference, resolve_device
+from ulrzoo.metrics.semantic import SegMetrics
 from ulrzoo.privacy import score
 from ulrzoo.privacy.synthetic import SIZE, PrivacySample
 from ulrzoo.privacy.vlm import PROMPTS, VLMClient, png_bytes
@@ -101,20 +102,17 @@ def raw_row(samples: Sequence[PrivacySample], resolution: int, mode: str) -> Row
 
 
 def segmentation(row: Row, samples: Sequence[PrivacySample], num_classes: int = 14) -> dict | None:
-    """Zero-shot mIoU / mAcc of a model on the privacy set's labels (Table 8), at the model's output size."""
+    """Zero-shot mIoU / mAcc of a model on the privacy set's labels (Table 8), at the model's output size, with the
+    metric every run's test uses (``SegMetrics``: one confusion matrix over the set)."""
     pairs = [(p, s.label) for p, s in zip(row.preds, samples) if p is not None and s.label is not None]
     if not pairs:
         return None
-    cm = np.zeros((num_classes, num_classes), dtype=np.int64)
+    metric = SegMetrics(num_classes=num_classes)
     for pred, label in pairs:
         lab = np.array(Image.fromarray(label).resize(pred.shape[::-1], Image.NEAREST))
-        ok = lab < num_classes
-        cm += np.bincount(num_classes * lab[ok].astype(np.int64) + pred[ok], minlength=num_classes ** 2
-                          ).reshape(num_classes, num_classes)
-    gt, hit, predicted = cm.sum(1), np.diag(cm), cm.sum(0)
-    present = gt > 0
-    iou = hit[present] / (gt + predicted - hit)[present]
-    return {"mIoU": float(iou.mean()), "mAcc": float((hit[present] / gt[present]).mean()), "n": len(pairs)}
+        metric.update(torch.from_numpy(pred.astype(np.int64))[None], torch.from_numpy(lab.astype(np.int64))[None])
+    scores = metric.compute()
+    return {"mIoU": scores["mIoU"], "mAcc": scores["mAcc"], "n": len(pairs)}
 
 
 class Evaluator:

@@ -51,6 +51,15 @@ class Stat:
         return cls(mean=float(np.mean(values)), std=std, n=len(values))
 
 
+def display_path(path: str | os.PathLike) -> str:
+    """A folder relative to the current folder when it lies below it, so committed tables name no machine's paths."""
+    try:
+        rel = os.path.relpath(path)
+    except ValueError:  # another drive on Windows
+        return str(path)
+    return str(path) if rel.startswith("..") else rel
+
+
 def _nested(tree: dict | None, dotted: str):
     """tree['a']['b'] for 'a.b'; None when any level is absent."""
     node = tree
@@ -101,11 +110,16 @@ class RunResult:
         return _nested(self.config, "pipeline.sr_from") == "identity" or self.run.get("pipeline") == "hr_seg"
 
     def value(self, metric: str) -> float | None:
-        """A number of this run by name: a `test` metric, seconds_per_image, P_non, alpha or lr (input side)."""
+        """A number of this run by name: a `test` metric, seconds_per_image, P_non, privacy_mIoU / privacy_mAcc
+        (zero-shot on the privacy set that gave the P-non), alpha or lr (input side)."""
         if metric == "seconds_per_image":
             return _nested(self.results, "efficiency.seconds_per_image")
         if metric == "P_non":
             return privacy_score(self.results.get("privacy"))
+        if metric.startswith("privacy_"):
+            privacy = self.results.get("privacy")
+            value = _nested(privacy, f"segmentation.{metric[len('privacy_'):]}") if isinstance(privacy, dict) else None
+            return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else None
         if metric == "alpha":
             return _nested(self.config, "pipeline.alpha")
         if metric == "lr":
@@ -245,8 +259,9 @@ def is_privacy_results(results) -> bool:
 
 
 def run_p_non(privacy: list[PrivacyResult]) -> dict[Path, dict]:
-    """{run folder (resolved): {"P_non", "evaluator", "from"}} for every SR row whose model is a run folder or a
-    run's weights.pt; the readability-aware VLM's P-non when measured, else the offline readers'."""
+    """{run folder (resolved): {"P_non", "evaluator", "from", "segmentation"}} for every SR row whose model is a
+    run folder or a run's weights.pt; the readability-aware VLM's P-non when measured, else the offline readers'.
+    ``segmentation`` is the model's zero-shot mIoU / mAcc on the same privacy set (None without its labels)."""
     out: dict[Path, dict] = {}
     for res in privacy:
         for row in res.block["rows"]:
@@ -258,7 +273,8 @@ def run_p_non(privacy: list[PrivacyResult]) -> dict[Path, dict]:
             for evaluator in TABLE8_PREFERENCE:
                 value = (((row.get("p_non") or {}).get(evaluator) or {}).get("all") or {}).get("p_non")
                 if isinstance(value, (int, float)):
-                    out[folder] = {"P_non": float(value), "evaluator": evaluator, "from": str(res.folder)}
+                    out[folder] = {"P_non": float(value), "evaluator": evaluator, "from": display_path(res.folder),
+                                   "segmentation": row.get("segmentation")}
                     break
     return out
 

@@ -224,12 +224,12 @@ def pareto_front(points: list[tuple[float, float]]) -> list[int]:
 
 
 def privacy_figure(records: list[Record], zoo: dict[str, ZooEntry], stem: Path) -> FigureOutcome:
-    """x = P-non (share of frames whose content cannot be read), y = mIoU; the paper's points (Table 8), ours,
-    Pareto front."""
+    """x = P-non (share of frames whose content cannot be read), y = mIoU zero-shot on the same privacy set; the
+    paper's points (Table 8), ours, Pareto front."""
     paper = _paper_points("table8", entries_in("table8", zoo), "P_non", "mIoU")
     ours = []
     for record in records:
-        p, y = record.stat("P_non"), record.stat("mIoU")
+        p, y = record.stat("P_non"), record.stat("privacy_mIoU")
         if p is not None and y is not None:
             ours.append((p.mean, y.mean, record.label))
     if not paper and not ours:
@@ -246,7 +246,7 @@ def privacy_figure(records: list[Record], zoo: dict[str, ZooEntry], stem: Path) 
     for x, y, label in paper + ours:
         ax.annotate(label, (x, y), fontsize=6, xytext=(3, 3), textcoords="offset points")
     ax.set_xlabel("P-non (privacy: share of unreadable frames)")
-    ax.set_ylabel("mIoU")
+    ax.set_ylabel("mIoU (zero-shot on the privacy set)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="lower left")
     message = f"privacy trade-off (Table 8): {len(paper)} paper points, {len(ours)} of ours"

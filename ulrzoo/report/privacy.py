@@ -10,7 +10,7 @@ the offline readers' P-non, and the table says which.
 
 from __future__ import annotations
 
-from ulrzoo.report.collect import PrivacyResult, Stat
+from ulrzoo.report.collect import PrivacyResult, Stat, display_path
 from ulrzoo.report.tables import Cell, Column, Row, Table
 
 CATEGORIES = ("all", "face", "debit_card", "passport", "private_chat")
@@ -89,7 +89,7 @@ def _rules(results: list[PrivacyResult]) -> list[str]:
 
 
 def _caption(title: str, results: list[PrivacyResult], paper: str) -> str:
-    ours = "; ".join(f"{r.label} at {r.folder}" for r in results) or "no privacy evaluation yet"
+    ours = "; ".join(f"{r.label} at {display_path(r.folder)}" for r in results) or "no privacy evaluation yet"
     return (f"{title}. Ours: {ours}. Paper: {paper} The offline readers are not the paper's VLM: their rows have "
             "no paper value, and our synthetic set is not the paper's 130 photographs.")
 

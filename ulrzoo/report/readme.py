@@ -5,11 +5,10 @@ the paper's, the difference and the run folders; written only on request,
 
 from __future__ import annotations
 
-import os
 import shlex
 from pathlib import Path
 
-from ulrzoo.report.collect import Record, Stat
+from ulrzoo.report.collect import Record, Stat, display_path
 from ulrzoo.report.writers import DASH, fmt, fmt_stat
 from ulrzoo.zoo.registry import ZooEntry
 
@@ -25,15 +24,6 @@ def paper_numbers(entry: ZooEntry) -> tuple[str | None, dict]:
     return None, {}
 
 
-def _where(path: str) -> str:
-    """A run folder relative to the current folder when it lies below it (the README stays readable)."""
-    try:
-        rel = os.path.relpath(path)
-    except ValueError:  # another drive on Windows
-        return path
-    return path if rel.startswith("..") else rel
-
-
 def _row(entry: ZooEntry | None, record: Record | None) -> str:
     table, paper = paper_numbers(entry) if entry else (None, {})
     stats: dict[str, Stat | None] = {m: record.stat(m) if record else None for m, _ in METRICS}
@@ -44,7 +34,7 @@ def _row(entry: ZooEntry | None, record: Record | None) -> str:
     ours = [fmt_stat(stats[m], d) for m, d in METRICS]
     theirs = [fmt(paper.get(m), d) for m, d in METRICS]
     diff = [fmt(stats[m].mean - paper[m], d, signed=True) if stats[m] and m in paper else DASH for m, d in METRICS]
-    folders = "<br>".join(f"`{_where(str(r.folder))}`" for r in record.runs) if record else DASH
+    folders = "<br>".join(f"`{display_path(str(r.folder))}`" for r in record.runs) if record else DASH
     n = str(len(record.runs)) if record else DASH
     cells = [f"`{entry.name}`" if entry else DASH, label, f"`{overrides}`" if entry else DASH, n, *ours,
              *theirs, table or DASH, *diff, folders]
@@ -87,7 +77,7 @@ def zoo_readme(records: list[Record], zoo: dict[str, ZooEntry], command: str, re
     for record in runs:
         for result in record.runs:
             overrides = result.run.get("overrides") or []
-            lines.append(f"- `{_where(str(result.folder))}`: `python -m ulrzoo {shlex.join(map(str, overrides))}`")
+            lines.append(f"- `{display_path(str(result.folder))}`: `python -m ulrzoo {shlex.join(map(str, overrides))}`")
     if not runs:
         lines.append("No runs were given.")
     return "\n".join(lines) + "\n"

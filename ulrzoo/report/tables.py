@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from ulrzoo.report.collect import Record, ReportInputError, Stat
+from ulrzoo.report.collect import Record, ReportInputError, Stat, display_path
 from ulrzoo.zoo import registry
 from ulrzoo.zoo.registry import ZooEntry, entries_in
 
@@ -85,6 +85,12 @@ class TableSpec:
     metrics: tuple[str, ...]
     kind: str = "run"  # 'eval' for the zero-shot table
     paper_setting: str = "SUN RGB-D test split (667 images) at paper scale."
+    # Where our number of a column comes from when it is not the run's metric of that name (Table 8's mIoU is
+    # zero-shot on the privacy set, as the paper's is); the paper's number is always keyed by the column.
+    source: dict[str, str] = field(default_factory=dict)
+
+    def our_metric(self, metric: str) -> str:
+        return self.source.get(metric, metric)
 
 
 SPECS = {  # keyed by the paper's table numbers (the order of the paper's table environments), in the paper's order
@@ -98,8 +104,8 @@ SPECS = {  # keyed by the paper's table numbers (the order of the paper's table 
                         paper_setting="a real-world set of 90 images with NYU-style labels."),
     "table8": TableSpec("table8", "Table 8: privacy-segmentation trade-off across input resolutions",
                         ("lr", "mIoU", "mAcc", "P_non"),
-                        paper_setting="zero-shot on its privacy set (readability-aware prompt); "
-                                      "ours: each run's own test split."),
+                        paper_setting="zero-shot on its privacy set (readability-aware prompt).",
+                        source={"mIoU": "privacy_mIoU", "mAcc": "privacy_mAcc"}),
     "table11": TableSpec("table11", "Table 11: alpha ablation, mIoU and mAcc vs the CE weight alpha",
                          ("alpha", "mIoU", "mAcc")),
     "ours": TableSpec("ours", "Beyond the paper: other backbones, heads and loss terms", ("mIoU", "mAcc", "seconds_per_image"),
@@ -138,7 +144,8 @@ def _comparability(records: list[Record], spec: TableSpec) -> str:
 
 
 def _cells(spec: TableSpec, record: Record | None, paper: dict) -> dict[str, Cell]:
-    return {m: Cell(record.stat(m) if record is not None else None, paper.get(m)) for m in spec.metrics}
+    return {m: Cell(record.stat(spec.our_metric(m)) if record is not None else None, paper.get(m))
+            for m in spec.metrics}
 
 
 def _row(spec: TableSpec, entry: ZooEntry | None, record: Record | None, suffix: bool) -> Row:
@@ -150,14 +157,14 @@ def _row(spec: TableSpec, entry: ZooEntry | None, record: Record | None, suffix:
         paper["lr"] = PAPER_HR  # HR input: the paper gives its resolution in the label (PP-SAM-384)
     return Row(label=label, entry=entry.name if entry else None, cells=_cells(spec, record, paper),
                data=record.data if record else None, scale=record.scale if record else None,
-               runs=tuple(str(r.folder) for r in record.runs) if record else ())
+               runs=tuple(display_path(r.folder) for r in record.runs) if record else ())
 
 
 def _notes(spec: TableSpec, records: list[Record]) -> list[str]:
     notes = []
     for metric in spec.metrics:
         for record in records:
-            if record.stat(metric) is None:
+            if record.stat(spec.our_metric(metric)) is None:
                 for reason in record.missing_reasons(metric):
                     note = f"{M[metric].header} is — where not computed: {reason}"
                     if note not in notes:
@@ -169,7 +176,8 @@ def _notes(spec: TableSpec, records: list[Record]) -> list[str]:
         sources = sorted({f"{p.get('evaluator', 'recorded')} ({p.get('from', 'the run itself')})" for rec in records
                           for r in rec.runs if isinstance(p := r.results.get("privacy"), dict)})
         notes.append("Our P-non: " + "; ".join(sources) + ". The paper's: the readability-aware VLM prompt. "
-                     "Ours is on the privacy set, our mIoU/mAcc on each run's own test split.")
+                     "Our mIoU/mAcc are zero-shot on the same privacy set, as the paper's are (— where that set "
+                     "has no segmentation labels).")
     if "seconds_per_image" in spec.metrics and records:
         devices = sorted({str((r.results.get("efficiency") or {}).get("device")) for rec in records for r in rec.runs})
         notes.append(f"Our seconds per image: batch 1, median after warm-up, on {', '.join(devices)}.")
