@@ -279,3 +279,13 @@ entries:
     overrides: [+pipeline=ours, +seg=dformer, pipeline.weights.boundary=1.0]
     tables: [ours]
     paper: {}
+
+  # --- Not in the paper: an efficient Ours, the generator on the native 16x16 frame (issue #12) -------
+  # (sr=rrdb_native: the same RRDB takes the 16x16 frame rather than its 96x96 bicubic copy and outputs
+  # scale.native_sr_out px (paper 128, medium 64, quick 32); DeepLab segments that, its logits upsampled to HR.
+  # ~19x fewer FLOPs than `ours` at paper scale (docs/PERFORMANCE.md); compare with `ours` at scale=medium or paper.)
+  - name: ours-native
+    label: Ours native-16 (not in paper)
+    overrides: [+pipeline=ours, +seg=deeplab, sr=rrdb_native]
+    tables: [ours]
+    paper: {}

@@ -11,9 +11,12 @@ Weights are random (timing does not depend on them); nothing is downloaded.
 from __future__ import annotations
 
 import argparse
+import cProfile
 import os
 import platform
+import pstats
 import statistics
+import sys
 import tempfile
 import time
 import warnings
@@ -34,6 +37,7 @@ from ulrzoo.deploy.frame_model import FrameModel, frame_model
 from ulrzoo.deploy.parity import compare, load_split, run_batches
 from ulrzoo.deploy.precision import quantize_int8
 from ulrzoo.inference import upsample_input
+from ulrzoo.io import atomic_write_json
 from ulrzoo.metrics.efficiency import flops_per_image
 from ulrzoo.models.disc import Discriminator
 from ulrzoo.run import build, build_module
@@ -104,6 +108,11 @@ def bare_step(module, batch: dict, opt_g, opt_d) -> None:
     opt_d.step()
 
 
+def _trainer(steps: int, callbacks: list) -> L.Trainer:
+    return L.Trainer(max_steps=2 * steps, accelerator="cpu", logger=False, enable_checkpointing=False,
+                     enable_progress_bar=False, enable_model_summary=False, limit_val_batches=0, callbacks=callbacks)
+
+
 def measure(pipeline: str, seg: str, scale: str, batch_size: int, steps: int, warmup: int, repeats: int,
             rounds: int = 2) -> dict:
     torch.manual_seed(0)
@@ -124,26 +133,63 @@ def measure(pipeline: str, seg: str, scale: str, batch_size: int, steps: int, wa
 
     module.train()
     loader = DataLoader(_Repeat(sample, batch_size * (warmup + steps)), batch_size=batch_size)
-    bare, framework = [], []
+    bare, framework, ratios = [], [], []
     for _ in range(rounds):  # alternate the two loops so that neither gains from running second
         opt_g, opt_d = module.configure_optimizers()
+        round_bare = []
         for i in range(warmup + steps):
             t = time.perf_counter()
             bare_step(module, batch, opt_g, opt_d)
             if i >= warmup:
-                bare.append(time.perf_counter() - t)
+                round_bare.append(time.perf_counter() - t)
         timer = _StepTimer()
-        trainer = L.Trainer(max_steps=2 * (warmup + steps), accelerator="cpu", logger=False,
-                            enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
-                            limit_val_batches=0, callbacks=[timer])
-        trainer.fit(module, train_dataloaders=loader)
+        _trainer(warmup + steps, [timer]).fit(module, train_dataloaders=loader)
+        bare += round_bare
         framework += timer.times[warmup:]
+        ratios.append(statistics.median(timer.times[warmup:]) / statistics.median(round_bare))
     step_bare, step_fw = statistics.median(bare), statistics.median(framework)
     return {"pipeline": pipeline, "seg": seg, "scale": scale, "batch": batch_size, "hr": int(cfg.scale.hr),
             "infer_ms": 1000 * statistics.median(inf), "train_img_s": batch_size / step_fw,
             "bare_img_s": batch_size / step_bare, "overhead": step_fw / step_bare,
+            "overhead_rounds": (min(ratios), max(ratios)),
             "params_m": sum(p.numel() for part in (module.sr, module.seg) for p in part.parameters()) / 1e6}
 
+
+# Where a profiled Lightning step spends its time, by the file each function lives in (cProfile's own time).
+TIME_GROUPS = (("Lightning", ("/lightning/", "/lightning_fabric/", "/lightning_utilities/")),
+               ("torchmetrics", ("/torchmetrics/",)), ("ulrzoo (Python)", ("/ulrzoo/",)),
+               ("torch (Python)", ("/torch/",)))
+
+
+def where_time_goes(pipeline: str, seg: str, scale: str, batch_size: int, steps: int) -> dict:
+    """ms per Lightning training step in each of TIME_GROUPS, in native code (the kernels: convolutions,
+    backward, optimizer) and in the rest, from cProfile over `steps` steps after one warm-up step. Profiling
+    adds a little to every Python call, so these Python figures are upper bounds."""
+    torch.manual_seed(0)
+    cfg, module = _module(pipeline, seg, scale)
+    loader = DataLoader(_Repeat(_sample(cfg), batch_size * (steps + 1)), batch_size=batch_size)
+    module.train()
+    profiler = cProfile.Profile()
+
+    class _Profile(L.Callback):  # the steps after the first, hooks included
+        def on_train_batch_start(self, trainer, *args) -> None:
+            if trainer.global_step >= 2:   # two optimizer steps per batch (generator, discriminator)
+                profiler.enable()
+
+        def on_train_batch_end(self, *args) -> None:
+            profiler.disable()
+
+    _trainer(steps + 1, [_Profile()]).fit(module, train_dataloaders=loader)
+    stats = pstats.Stats(profiler).stats   # {(file, line, name): (calls, prim, tottime, cumtime, callers)}
+    totals = {name: 0.0 for name, _ in TIME_GROUPS} | {"native (kernels)": 0.0, "other": 0.0}
+    for (file, _, _), (_, _, own, _, _) in stats.items():
+        group = next((name for name, keys in TIME_GROUPS if any(k in file for k in keys)), None)
+        group = group or ("native (kernels)" if file == "~" else "other")
+        totals[group] += own
+    step_ms = {k: 1000 * v / steps for k, v in totals.items()}
+    total = sum(step_ms.values())
+    return {"pipeline": pipeline, "seg": seg, "scale": scale, "batch": batch_size, "steps": steps,
+            "step_ms": step_ms, "total_ms": total, "lightning_share": step_ms["Lightning"] / total}
 
 BACKBONES = ("deeplab", "sam", "dformer")
 
@@ -248,27 +294,36 @@ def _frames(cfg, split: str, n: int) -> np.ndarray:
                      for i in range(n)])
 
 
-def deploy(scale: str, repeats: int, warmup: int, threads: int, ckpt: str | None = None,
-           calibration: int = 8) -> list[dict]:
-    """Every backend x precision of one model at batch 1: ms/frame (median of `repeats` after `warmup`, the
-    backends taking turns), frames/s, GFLOP/frame, the ratio to eager fp32; with `ckpt` (a trained model of
-    this scale) also the label agreement with eager fp32 and the mIoU change on its test split.
+# The architectures `--deploy` times with random weights: the paper's, and the native-16x16 Ours (not in the paper).
+DEPLOY_ARCHS = {"paper-shaped": (), "native": ("sr=rrdb_native",)}
 
-    Without `ckpt` the model is Ours with DeepLab at `scale` with random weights (the paper scale is the
-    authors' architecture: 23-block RRDB on the 96x96 bicubic copy, DeepLabV3+ ResNet-101 at 384)."""
+
+def deploy(scale: str | None, repeats: int, warmup: int, threads: int, ckpt: str | None = None,
+           arch: str = "paper-shaped", calibration: int = 8) -> list[dict]:
+    """Every backend x precision of one model at batch 1: ms/frame (median of `repeats` after `warmup`, the
+    backends taking turns), frames/s, GFLOP/frame, the ratio to eager fp32; with `ckpt` (a trained model, at
+    its own scale) also the label agreement with eager fp32, the mIoU and its change on its test split.
+
+    Without `ckpt` the model is Ours with DeepLab at `scale` with random weights, in the architecture `arch` of
+    DEPLOY_ARCHS: paper-shaped is the authors' (at the paper scale: 23-block RRDB on the 96x96 bicubic copy,
+    DeepLabV3+ ResNet-101 at 384); native runs the generator on the 16x16 frame and segments its smaller output."""
     torch.set_num_threads(threads)
     if ckpt:
         loaded = load_checkpoint(ckpt)
         model, split = frame_model(loaded, ("labels", "logits")), load_split(loaded, "test")
         calib = load_split(loaded, "train", limit=calibration).frames
+        scale = loaded.run.get("scale") or scale
+        name = loaded.run.get("zoo") or Path(str(ckpt)).name
+        arch = "native" if any(o.startswith("sr=rrdb_native") for o in loaded.run.get("overrides") or []) \
+            else "paper-shaped"
     else:
         torch.manual_seed(0)
-        cfg = compose(["+pipeline=ours", "+seg=deeplab", f"scale={scale}", "pipeline.sr_from=init",
-                       "pipeline.seg_from=init", "weights.allow_random=true", "data.splits.train=16",
-                       "data.splits.test=4"])
+        cfg = compose(["+pipeline=ours", "+seg=deeplab", f"scale={scale}", *DEPLOY_ARCHS[arch],
+                       "pipeline.sr_from=init", "pipeline.seg_from=init", "weights.allow_random=true",
+                       "data.splits.train=16", "data.splits.test=4"])
         module = build_module(cfg, stages={})
         model = FrameModel(module.model.eval(), int(cfg.degrade.lr_size), ("labels", "logits"))
-        split, calib = None, _frames(cfg, "train", calibration)
+        split, calib, name = None, _frames(cfg, "train", calibration), f"ours ({arch}, random weights)"
     frame = calib[:1]
     runners = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -296,12 +351,20 @@ def deploy(scale: str, repeats: int, warmup: int, threads: int, ckpt: str | None
         rows = []
         for (backend, precision), runner in runners.items():
             ms = 1000 * statistics.median(times[backend, precision])
-            row = {"scale": scale, "backend": backend, "precision": precision, "threads": threads,
+            row = {"model": name, "ckpt": str(ckpt) if ckpt else None, "arch": arch, "scale": scale,
+                   "backend": backend, "precision": precision, "threads": threads, "repeats": repeats,
                    "ms": ms, "fps": 1000 / ms, "gflop": gflop, "speedup": 1000 * base / ms}
             if reference is not None:
                 row |= compare(reference, run_batches(runner, split.frames), split.labels)
             rows.append(row)
     return rows
+
+
+def write_deploy_results(out: str | os.PathLike, rows: list[dict], command: str) -> Path:
+    """OUT/results.json with a ``deploy`` block (the report's deployment table and speed figure read it)."""
+    block = {"cpu": cpu_description(), "cores": os.cpu_count(), "torch": torch.__version__, "command": command,
+             "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "rows": rows}
+    return atomic_write_json(Path(out) / "results.json", {"deploy": block})
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -319,9 +382,15 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--deploy", action="store_true",
                     help="instead: every backend x precision at batch 1 (ms/frame, frames/s, GFLOP, ratio to eager)")
     ap.add_argument("--threads", type=int, default=torch.get_num_threads(), help="intra-op threads (--deploy)")
-    ap.add_argument("--ckpt", default=None,
-                    help="--deploy: a trained quick model; adds label agreement and mIoU change on its test split")
+    ap.add_argument("--ckpt", action="append", default=[],
+                    help="--deploy: a trained model (repeatable), timed beside the random-weight ones, with its "
+                         "label agreement, mIoU and mIoU change on its test split")
+    ap.add_argument("--archs", default=",".join(DEPLOY_ARCHS),
+                    help=f"--deploy: random-weight architectures at each of --scales ({', '.join(DEPLOY_ARCHS)})")
+    ap.add_argument("--out", default=None, help="--deploy: write OUT/results.json (python -m ulrzoo.report reads it)")
     ap.add_argument("--repeats", type=int, default=None, help="--deploy: timed frames (default: 20 quick, 3 paper)")
+    ap.add_argument("--where", action="store_true",
+                    help="instead: where a Lightning training step's time goes (cProfile, by package), per --segs")
     args = ap.parse_args(argv)
     warnings.filterwarnings("ignore")
     if args.deploy:
@@ -329,17 +398,25 @@ def main(argv: list[str] | None = None) -> None:
     print(f"ulrzoo bench · torch {torch.__version__} · {torch.get_num_threads()} threads · {os.cpu_count()} cores · "
           f"{cpu_description()}")
     if args.deploy:
-        print(f"{'scale':<7}{'backend':<13}{'precision':<11}{'threads':>8}{'ms/frame':>10}{'frames/s':>10}"
-              f"{'GFLOP':>8}{'vs eager fp32':>15}{'labels = fp32':>15}{'mIoU change':>13}")
-        for scale in args.scales.split(","):
-            quick = scale == "quick"
-            rows = deploy(scale, args.repeats or (20 if quick else 3), 3 if quick else 1, args.threads,
-                          args.ckpt if quick else None)
-            for r in rows:
+        print(f"{'model':<34}{'scale':<8}{'backend':<13}{'precision':<11}{'threads':>8}{'ms/frame':>10}{'frames/s':>10}"
+              f"{'GFLOP':>8}{'vs eager fp32':>15}{'labels = fp32':>15}{'mIoU':>8}{'mIoU change':>13}")
+        jobs = [(None, scale, arch) for scale in filter(None, args.scales.split(","))
+                for arch in filter(None, args.archs.split(","))] + [(ckpt, None, None) for ckpt in args.ckpt]
+        rows = []
+        for ckpt, scale, arch in jobs:
+            quick = ckpt is not None or scale != "paper"
+            for r in deploy(scale, args.repeats or (20 if quick else 3), 3 if quick else 1, args.threads, ckpt,
+                            arch or "paper-shaped"):
                 agree = f"{100 * r['label_agreement']:.2f}%" if "label_agreement" in r else "-"
+                miou = f"{r['mIoU']:.4f}" if r.get("mIoU") is not None else "-"
                 change = f"{r['mIoU_change_points']:+.2f} pt" if "mIoU_change_points" in r else "-"
-                print(f"{r['scale']:<7}{r['backend']:<13}{r['precision']:<11}{r['threads']:>8}{r['ms']:>10.1f}"
-                      f"{r['fps']:>10.2f}{r['gflop']:>8.1f}{r['speedup']:>14.2f}x{agree:>15}{change:>13}", flush=True)
+                print(f"{r['model'][:33]:<34}{r['scale']:<8}{r['backend']:<13}{r['precision']:<11}{r['threads']:>8}"
+                      f"{r['ms']:>10.1f}{r['fps']:>10.2f}{r['gflop']:>8.1f}{r['speedup']:>14.2f}x{agree:>15}"
+                      f"{miou:>8}{change:>13}", flush=True)
+                rows.append(r)
+        if args.out:
+            command = "python -m ulrzoo.bench " + " ".join(sys.argv[1:] if argv is None else argv)
+            print(f"results: {write_deploy_results(args.out, rows, command)}")
         return
     if args.sam_ratios:
         print(f"{'seg (paper scale, 384 input)':<28}{'params M':>10}{'trainable M':>13}{'GFLOP':>9}"
@@ -349,6 +426,19 @@ def main(argv: list[str] | None = None) -> None:
                   f"{r['forward_ms']:>12.1f}{r['time_ratio']:>16.2f}{r['flop_ratio']:>16.2f}", flush=True)
         print(f"paper (Table 3, RTX 4060 laptop GPU): PP-384 SAM / PP-384 DeepLab = {paper_sam_ratio():.2f}")
         return
+    if args.where:
+        names = [name for name, _ in TIME_GROUPS] + ["native (kernels)", "other"]
+        print(f"{'pipeline':<9}{'seg':<9}{'scale':<7}{'step ms':>9}" + "".join(f"{n:>18}" for n in names)
+              + f"{'Lightning share':>17}")
+        for scale in args.scales.split(","):
+            for seg in args.segs.split(","):
+                quick = scale != "paper"   # quick and medium: CPU-sized
+                r = where_time_goes(args.pipeline, seg, scale, 8 if quick else args.paper_batch,
+                                    args.steps or (8 if quick else 2))
+                print(f"{r['pipeline']:<9}{r['seg']:<9}{r['scale']:<7}{r['total_ms']:>9.1f}"
+                      + "".join(f"{r['step_ms'][n]:>18.1f}" for n in names) + f"{100 * r['lightning_share']:>16.2f}%",
+                      flush=True)
+        return
     if args.backbones:
         print(f"{'seg':<9}{'scale':<7}{'HR':>5}{'params M':>10}{'trainable M':>13}{'forward ms (b1, eval)':>23}")
         for r in backbones():
@@ -356,16 +446,17 @@ def main(argv: list[str] | None = None) -> None:
                   f"{r['forward_ms']:>23.1f}", flush=True)
         return
     head = f"{'pipeline':<9}{'seg':<9}{'scale':<7}{'HR':>5}{'batch':>6}{'SR+seg M':>10}{'infer ms/img':>14}" \
-           f"{'train img/s':>13}{'bare img/s':>12}{'overhead':>10}"
+           f"{'train img/s':>13}{'bare img/s':>12}{'overhead':>10}{'per round':>14}"
     print(head)
     for scale in args.scales.split(","):
         for seg in args.segs.split(","):
-            quick = scale == "quick"
+            quick = scale != "paper"   # quick and medium: CPU-sized
             r = measure(args.pipeline, seg, scale, batch_size=8 if quick else args.paper_batch,
-                        steps=args.steps or (8 if quick else 2), warmup=2 if quick else 1, repeats=10 if quick else 3,
-                        rounds=2 if quick else 1)
+                        steps=args.steps or (4 if quick else 2), warmup=2 if quick else 1, repeats=10 if quick else 3,
+                        rounds=4 if quick else 1)
             print(f"{r['pipeline']:<9}{r['seg']:<9}{r['scale']:<7}{r['hr']:>5}{r['batch']:>6}{r['params_m']:>10.2f}"
-                  f"{r['infer_ms']:>14.1f}{r['train_img_s']:>13.2f}{r['bare_img_s']:>12.2f}{r['overhead']:>10.3f}",
+                  f"{r['infer_ms']:>14.1f}{r['train_img_s']:>13.2f}{r['bare_img_s']:>12.2f}{r['overhead']:>10.3f}"
+                  f"{'-'.join(f'{v:.2f}' for v in r['overhead_rounds']):>14}",
                   flush=True)
 
 

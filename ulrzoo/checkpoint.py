@@ -27,6 +27,7 @@ from ulrzoo.errors import CheckpointFormatError
 from ulrzoo.identity import PART_INIT_KEYS, PART_META_KEYS
 from ulrzoo.inference import Preprocess, ULRModel
 from ulrzoo.io import MODEL_FILE_HINT, safe_torch_load
+from ulrzoo.models.native_size import check_native_config
 from ulrzoo.models.sr import BicubicUpsampler
 from ulrzoo.plan import Plan
 
@@ -55,6 +56,7 @@ def build_sr_part(cfg: Mapping | DictConfig, *, drop_init: bool = False) -> tupl
         return nn.Identity(), None
     if source == "bicubic":
         return BicubicUpsampler(out_size=int(cfg["scale"]["hr"])), None
+    check_native_config(cfg)   # sr=rrdb_native: its sizes, named, before its scale resolves
     return instantiate_part(cfg["sr"], drop_init=drop_init), int(cfg["sr"]["in_size"])
 
 
@@ -124,7 +126,8 @@ def _from_run_file(path: Path, obj: Mapping) -> LoadedModel:
         # A segmenter trained on HR images (the hr_seg stage) meets a ULR frame as PP does: the frame
         # bicubic-upsampled to the HR size (its input contract), never the 16x16 frame itself.
         sr, sr_in = BicubicUpsampler(out_size=int(cfg["scale"]["hr"])), None
-    model = ULRModel(sr, seg, sr_in, use_depth=plan.use_depth).eval()
+    # out_size: logits at HR; a no-op for every model whose SR image is HR (all before sr=rrdb_native)
+    model = ULRModel(sr, seg, sr_in, use_depth=plan.use_depth, out_size=int(cfg["scale"]["hr"])).eval()
     preprocess = Preprocess("ulrzoo", int(degradation.lr_size), int(cfg["scale"]["hr"]), sr_in, degradation)
     return LoadedModel(path=path, format=RUN_FORMAT, model=model, preprocess=preprocess,
                        pipeline=str(cfg["pipeline"]["name"]), seg_name=str(cfg["seg"]["name"]), config=dict(cfg),
@@ -144,7 +147,8 @@ def _from_inference_file(path: Path, obj: Mapping) -> LoadedModel:
         _load_strict(models[part], obj["weights"][part], part, path)
     sr_in = int(degradation["sr_in"])
     run = {"pipeline": obj.get("pipeline", "ours"), "seg": "deeplab", "scale": "paper", "source": obj.get("source")}
-    return LoadedModel(path=path, format=INFERENCE_FORMAT, model=ULRModel(models["sr"], models["seg"], sr_in).eval(),
+    model = ULRModel(models["sr"], models["seg"], sr_in, out_size=int(degradation["hr"])).eval()   # SR is HR: no-op
+    return LoadedModel(path=path, format=INFERENCE_FORMAT, model=model,
                        preprocess=Preprocess("pil", int(degradation["lr_size"]), int(degradation["hr"]), sr_in),
                        pipeline=str(obj.get("pipeline", "ours")), seg_name="deeplab", run=run)
 

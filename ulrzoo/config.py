@@ -21,6 +21,7 @@ from ulrzoo.compose import CONF_DIR, choices, compose, config_keys, is_group, ne
 from ulrzoo.data.classes import CLASS_NAMES
 from ulrzoo.errors import ConfigError, unseen_keys
 from ulrzoo.identity import override_key
+from ulrzoo.models.native_size import check_native_config, is_native_sr
 from ulrzoo.plan import PIPELINES, STAGES, Plan
 from ulrzoo.weights.lookup import WeightNeed, missing_lines, needed_weights, weight_settings
 
@@ -89,7 +90,8 @@ VALUE_RULES: tuple[tuple[str, Rule], ...] = (
     ("count_background", BOOLEAN),
     ("retrain", BOOLEAN), ("stage.retrain", BOOLEAN),
     ("grid_rows", integer(0)),
-    ("scale.hr", integer(1)), ("scale.sr_in", integer(1)), ("scale.batch_size", integer(1)),
+    ("scale.hr", integer(1)), ("scale.sr_in", integer(1)), ("scale.native_sr_out", integer(1)),
+    ("scale.batch_size", integer(1)),
     ("scale.epochs.*", integer(0)),
     ("scale.limit_train_batches", BATCHES), ("scale.limit_val_batches", BATCHES),
     ("scale.rrdb.*", integer(1)),
@@ -182,6 +184,7 @@ def check_values(cfg: DictConfig) -> None:
                           f"{max(sr_in, hr - hr % sr_in)} or {hr - hr % sr_in + sr_in}")
     if lr_size >= hr:
         raise ConfigError(f"degrade.lr_size={lr_size} must be smaller than scale.hr={hr}")
+    check_native_config(cfg)   # sr=rrdb_native: scale.native_sr_out = degrade.lr_size * 2^k, at most scale.hr
     ignore, n = int(cfg.ignore_index), int(cfg.num_classes)
     if 0 <= ignore < n:
         raise ConfigError(f"ignore_index={ignore} is a class (num_classes={n}): it must lie outside [0, {n}), "
@@ -339,7 +342,7 @@ def validate(cfg: DictConfig, overrides=()) -> Plan:
         raise ConfigError("seg.depth_source=depth needs depth in the data: set data.depth=true")
     plan = Plan.from_config(cfg, overrides)
     hr = int(cfg.scale.hr)
-    if plan.sr_in is not None:
+    if plan.sr_in is not None and not is_native_sr(cfg):   # the native generator's sizes: check_values
         if hr % plan.sr_in:
             raise ConfigError(f"{hr} is not a multiple of {plan.sr_in} (scale.hr must be a multiple of scale.sr_in)")
         factor = hr // plan.sr_in

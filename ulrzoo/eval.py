@@ -161,7 +161,8 @@ def evaluate(ckpt: str | Path, overrides: list[str], out: str | Path | None = No
     sr = nn.Identity() if model.input == "hr" else model.sr  # PP-384 is scored on the HR image, as in its run
     module = ULRPipeline(sr=sr, seg=model.seg, recipe=plan.recipe.for_inference(), sr_in_size=model.sr_in,
                          num_classes=int(cfg.num_classes), ignore_index=int(cfg.ignore_index),
-                         count_background=bool(cfg.count_background), use_depth=model.use_depth)
+                         count_background=bool(cfg.count_background), use_depth=model.use_depth,
+                         out_size=model.model.out_size)
     datamodule = instantiate(cfg.data)
     dev = resolve_device(device)
     trainer = L.Trainer(accelerator="gpu" if dev.type == "cuda" else "cpu", devices=1, logger=False,

@@ -3,6 +3,7 @@
     ULR frame (16x16 uint8, or an HR image reduced by the model's own degradation)
       -> ``Preprocess``      the model's input contract (its degradation; the authors' PIL chain)
       -> ``ULRModel``        bicubic to the SR input size -> SR network -> segmenter (+ the ULR depth frame)
+                             -> logits upsampled to the output size when the SR image is smaller (sr=rrdb_native)
       -> (SR image, logits)
 
 ``ULRPipeline`` (training) holds a ``ULRModel``; ``predict``, ``eval``, the bench, and the coming privacy,
@@ -21,6 +22,7 @@ import numpy as np
 import torch
 from PIL import Image
 from torch import Tensor, nn
+from torch.nn import functional as F
 
 from ulrzoo.data.degrade import Degradation, resize, upsample_input  # noqa: F401  (upsample_input re-exported)
 
@@ -38,14 +40,19 @@ class ULRModel(nn.Module):
         seg: the segmenter (logits at the SR output size), or None (SR pretraining).
         sr_in_size: the SR network's input size; None when there is no SR network.
         use_depth: the segmenter takes the depth frame (RGB-D backbones with data.depth=true).
+        out_size: the output (label map) size, the run's ``scale.hr``. The segmenter's logits (at the SR
+            image's size) are upsampled to it (bilinear) when they differ: a native-16x16 generator
+            (``sr=rrdb_native``) outputs an SR image smaller than HR, which keeps its own size. None, or
+            equal to the SR size (every paper-shaped model): no-op.
     """
 
     def __init__(self, sr: nn.Module, seg: nn.Module | None, sr_in_size: int | None = None,
-                 use_depth: bool = False) -> None:
+                 use_depth: bool = False, out_size: int | None = None) -> None:
         super().__init__()
         self.sr, self.seg = sr, seg
         self.sr_in_size = sr_in_size
         self.use_depth = bool(use_depth) and seg is not None
+        self.out_size = None if out_size is None else int(out_size)
 
     def super_resolve(self, x: Tensor) -> Tensor:
         # The ULR frame is 8-bit (what a camera delivers); its upsampling to the SR input is PIL's bicubic on
@@ -55,7 +62,18 @@ class ULRModel(nn.Module):
         return self.sr(x)
 
     def segment(self, image: Tensor, depth: Tensor | None = None) -> Tensor:
-        """Logits for an image at the SR output size; a depth frame is upsampled to it (RGB-D backbones)."""
+        """Logits for an image at the output size (``out_size``; the image's own size when None)."""
+        return self.upsample_logits(self.segment_at_input(image, depth))
+
+    def upsample_logits(self, logits: Tensor) -> Tensor:
+        """The segmenter's logits at the output size: bilinear (align_corners=False) when they differ."""
+        if self.out_size is None or tuple(logits.shape[-2:]) == (self.out_size, self.out_size):
+            return logits
+        return F.interpolate(logits, size=(self.out_size, self.out_size), mode="bilinear", align_corners=False)
+
+    def segment_at_input(self, image: Tensor, depth: Tensor | None = None) -> Tensor:
+        """The segmenter's own logits, at the image's size; a depth frame is resized to it (RGB-D backbones).
+        Training conditions the SAD on these (the SR image's size) before ``upsample_logits``."""
         if not self.use_depth or depth is None:
             if self.use_depth:
                 raise ValueError("this model segments RGB-D input (trained with data.depth=true): pass the ULR "
@@ -188,7 +206,8 @@ class Inference:
     device: torch.device
 
     def __call__(self, image: Image.Image | np.ndarray, depth_mm: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        """-> dict(pred uint8 (H, W), sr float32 (3, H, W), logits float32 (C, H, W), lr uint8 (h, w, 3),
+        """-> dict(pred uint8 (H, W), sr float32 (3, H', W') (the SR image at its own size: H' = H but for
+        sr=rrdb_native), logits float32 (C, H, W), lr uint8 (h, w, 3),
         gen_input float32 (3, h', w'): what the SR network saw, after the upsampling to its input size).
         pred and logits are None for an SR-only model."""
         lr, net_input = self.preprocess(image)

@@ -17,13 +17,24 @@ from torch import nn
 from torchmetrics.image import PeakSignalNoiseRatio
 
 from ulrzoo import losses
+from ulrzoo.data.degrade import resize
 from ulrzoo.inference import ULRModel
 from ulrzoo.metrics.semantic import SegMetrics
 from ulrzoo.metrics.suite import TestMetrics
 from ulrzoo.models.disc import Discriminator
 from ulrzoo.plan import LOSS_TERMS, Recipe
 
-__all__ = ["Recipe", "ULRPipeline"]
+__all__ = ["Recipe", "ULRPipeline", "hr_at_sr_size"]
+
+
+def hr_at_sr_size(hr: torch.Tensor, sr_img: torch.Tensor, method: str = "bicubic") -> torch.Tensor:
+    """The HR batch at the SR image's size: what every SR-side loss, the discriminator's real side and the image
+    metrics compare the SR image with. ``hr`` itself when the sizes agree (every paper-shaped model); else
+    ulrzoo's antialiased resize (PIL's filters, clamped to [0, 1]): a native-16x16 generator (``sr=rrdb_native``)
+    outputs ``scale.native_sr_out`` px, less than HR. ``method="area"`` for label maps as one-hot (the SAD's
+    real condition)."""
+    size = tuple(sr_img.shape[-2:])
+    return hr if tuple(hr.shape[-2:]) == size else resize(hr, size, method)
 
 
 def default_optimizer(params) -> torch.optim.Optimizer:
@@ -42,6 +53,11 @@ class ULRPipeline(L.LightningModule):
         afe: frozen feature extractor for the feature / perceptual terms; None when unused.
         use_depth: pass the depth frame of each sample to the segmenter (RGB-D backbones, data.depth=true).
         test_metric_args: extra TestMetrics arguments (lpips_weights, fid_weights: local backbone files).
+        out_size: the label maps' size (``scale.hr``): ``ULRModel`` upsamples the logits to it when the SR image
+            is smaller (``sr=rrdb_native``). Then CE, the boundary term and every segmentation metric use the
+            logits at HR against the HR label, while the SR-side terms, the discriminator and the image metrics
+            (PSNR, SSIM, LPIPS, FID, MPICD, val/psnr) compare the SR image with the HR image resized to the SR
+            size (``hr_at_sr_size``; results.json says so in ``test.image_metrics_at``).
     """
 
     def __init__(
@@ -58,9 +74,10 @@ class ULRPipeline(L.LightningModule):
         optimizer: Callable[..., torch.optim.Optimizer] = default_optimizer,
         use_depth: bool = False,
         test_metric_args: dict | None = None,
+        out_size: int | None = None,
     ) -> None:
         super().__init__()
-        self.model = ULRModel(sr, seg, sr_in_size, use_depth=use_depth)
+        self.model = ULRModel(sr, seg, sr_in_size, use_depth=use_depth, out_size=out_size)
         self.disc, self.afe = disc, afe
         self.recipe = recipe
         self.num_classes, self.ignore_index = num_classes, ignore_index
@@ -127,24 +144,32 @@ class ULRPipeline(L.LightningModule):
 
     # ---- training ---------------------------------------------------------------------------------
     def _fake_condition(self, logits: torch.Tensor | None) -> torch.Tensor | None:
+        """The SAD's fake condition: softmax of the segmenter's own logits (at the SR image's size)."""
         if self.disc is None or self.disc.num_classes == 0:
             return None
         return torch.softmax(logits, dim=1)
 
-    def _real_condition(self, label: torch.Tensor) -> torch.Tensor | None:
+    def _real_condition(self, label: torch.Tensor, sr_img: torch.Tensor) -> torch.Tensor | None:
+        """The SAD's real condition: the one-hot HR label, area-resized to the SR image's size when smaller."""
         if self.disc is None or self.disc.num_classes == 0:
             return None
-        return Discriminator.one_hot(label, self.num_classes, self.ignore_index)
+        return hr_at_sr_size(Discriminator.one_hot(label, self.num_classes, self.ignore_index), sr_img, "area")
 
     def generator_terms(self, batch: dict) -> tuple[torch.Tensor, torch.Tensor | None, dict[str, torch.Tensor]]:
-        """Forward pass and every loss term the recipe weights (and no other)."""
-        hr, label = batch["hr"], batch["label"]
+        """Forward pass and every loss term the recipe weights (and no other).
+
+        -> (SR image, the segmenter's own logits at the SR image's size (None without one), terms). CE and the
+        boundary term score those logits upsampled to HR (``ULRModel.upsample_logits``) against the HR label;
+        the SR-side terms compare the SR image with the HR image at its size (``hr_at_sr_size``)."""
+        label = batch["label"]
         with torch.set_grad_enabled(torch.is_grad_enabled() and "sr" in self.recipe.train):
             sr_img = self.super_resolve(self._input(batch))
-        logits = self.segment(sr_img, self._depth(batch)) if self.seg is not None else None
+        hr = hr_at_sr_size(batch["hr"], sr_img)
+        logits = self.model.segment_at_input(sr_img, self._depth(batch)) if self.seg is not None else None
+        logits_hr = self.model.upsample_logits(logits) if logits is not None else None
         terms: dict[str, torch.Tensor] = {}
         if self.recipe.alpha > 0:
-            terms["ce"] = losses.cross_entropy(logits, label, self.ignore_index)
+            terms["ce"] = losses.cross_entropy(logits_hr, label, self.ignore_index)
         w = self.recipe.sr_weights
         features = None
         if any(LOSS_TERMS[k].needs == "afe" for k in w):
@@ -163,10 +188,15 @@ class ULRPipeline(L.LightningModule):
             elif name == "adv":
                 terms[name] = losses.generator_adv_loss(self.disc(sr_img, self._fake_condition(logits)))
         if "boundary" in self.recipe.seg_weights:
-            terms["boundary"] = losses.boundary_cross_entropy(logits, label, self.ignore_index)
+            terms["boundary"] = losses.boundary_cross_entropy(logits_hr, label, self.ignore_index)
         return sr_img, logits, terms
 
     def training_step(self, batch: dict, batch_idx: int):
+        if self.disc is not None:
+            # Frozen before the generator's forward, not only before its backward: a discriminator that requires
+            # grad while the adversarial term is built puts its (spectral-normed) weights into the generator's
+            # graph, and the backward then computes their gradients for nothing (~8% of a quick FJL-SAM step).
+            self.disc.requires_grad_(False)
         sr_img, logits, terms = self.generator_terms(batch)
         losses.check_finite(terms, self.global_step)
         loss = losses.combine(terms, self.recipe.sr_weights, self.recipe.alpha, self.recipe.seg_weights)
@@ -177,14 +207,13 @@ class ULRPipeline(L.LightningModule):
             return loss
 
         opt_g, opt_d = self.optimizers()
-        self.disc.requires_grad_(False)  # the generator step must not accumulate discriminator grads
         opt_g.zero_grad(set_to_none=True)
         self.manual_backward(loss)
         opt_g.step()
         self.disc.requires_grad_(True)
 
         fake_cond = self._fake_condition(logits)
-        d_real = self.disc(batch["hr"], self._real_condition(batch["label"]))
+        d_real = self.disc(hr_at_sr_size(batch["hr"], sr_img), self._real_condition(batch["label"], sr_img))
         d_fake = self.disc(sr_img.detach(), None if fake_cond is None else fake_cond.detach())
         d_loss = losses.discriminator_loss(d_real, d_fake)
         losses.check_finite({"disc": d_loss}, self.global_step)
@@ -212,7 +241,7 @@ class ULRPipeline(L.LightningModule):
         if pred is not None:
             self.val_seg.update(pred, batch["label"])
         if self.scores_sr:
-            self.val_psnr.update(sr_img.clamp(0, 1), batch["hr"])
+            self.val_psnr.update(sr_img.clamp(0, 1), hr_at_sr_size(batch["hr"], sr_img))
         return {"sr": sr_img, "pred": pred}  # for the callbacks (the qualitative grid)
 
     def on_validation_epoch_end(self) -> None:
@@ -226,12 +255,14 @@ class ULRPipeline(L.LightningModule):
             self.val_psnr.reset()
 
     def on_test_epoch_start(self) -> None:
-        self.test_results, self._test_images = {}, 0
+        self.test_results, self._test_images, self._sr_size = {}, 0, None
 
     def test_step(self, batch: dict, batch_idx: int) -> dict:
         sr_img, pred = self._predict(batch)
-        self.test_metrics.update(sr_img, batch["hr"], pred, batch["label"])
+        # image metrics against HR at the SR image's size; pred (from the logits at HR) against the HR label
+        self.test_metrics.update(sr_img, hr_at_sr_size(batch["hr"], sr_img), pred, batch["label"])
         self._test_images += batch["hr"].shape[0]
+        self._sr_size = (tuple(sr_img.shape[-2:]), tuple(batch["hr"].shape[-2:]))
         return {"sr": sr_img, "pred": pred}  # for the callbacks (the test samples)
 
     def on_test_epoch_end(self) -> None:
@@ -239,6 +270,11 @@ class ULRPipeline(L.LightningModule):
                                               reduce_op="sum")  # all ranks' share under DDP
         results: dict = {"images": int(images), **self.test_metrics.compute(with_segmentation=self.seg is not None)}
         self.test_metrics.reset()
+        if self.scores_sr and self._sr_size is not None and self._sr_size[0] != self._sr_size[1]:
+            (h, w), (hh, hw) = self._sr_size
+            results["image_metrics_at"] = (f"the SR image's size, {h}x{w}: PSNR/SSIM/LPIPS/FID compare it with the "
+                                           f"{hh}x{hw} HR image resized to {h}x{w} (antialiased bicubic), MPICD uses "
+                                           f"the labels at {h}x{w} (nearest); segmentation metrics are at {hh}x{hw}")
         for key in ("mIoU", "mAcc", "psnr", "ssim"):
             if isinstance(results.get(key), float):
                 self.log(f"test/{key}", results[key])

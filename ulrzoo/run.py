@@ -81,6 +81,7 @@ def build_module(cfg: DictConfig, stages: dict[str, StageRecord], plan: Plan | N
         sr_in_size=sr_in, num_classes=int(cfg.num_classes), ignore_index=int(cfg.ignore_index),
         count_background=bool(cfg.count_background), optimizer=instantiate(cfg.optim), use_depth=plan.use_depth,
         test_metric_args=dict(lpips_weights=cfg.metrics.lpips_weights, fid_weights=cfg.metrics.fid_weights),
+        out_size=int(cfg.scale.hr),   # label maps at HR also when the SR image is smaller (sr=rrdb_native)
     )
 
 

@@ -96,10 +96,11 @@ def _validate(lr: np.ndarray, sr: np.ndarray, pred: np.ndarray, gt: np.ndarray) 
     batch = {"lr": lr.shape[0], "sr": sr.shape[0], "pred": pred.shape[0], "gt": gt.shape[0]}
     if len(set(batch.values())) != 1 or lr.shape[0] == 0:
         raise ValueError(f"qualitative_grid: batch sizes differ or are zero: {batch}")
-    hr = sr.shape[2:]
-    if pred.shape[1:] != hr or gt.shape[1:] != hr:
-        raise ValueError(f"qualitative_grid: sr is {hr[0]}x{hr[1]} but pred is {pred.shape[1]}x{pred.shape[2]} "
-                         f"and gt {gt.shape[1]}x{gt.shape[2]}; all three must share the HR size")
+    hr = gt.shape[1:]
+    if pred.shape[1:] != hr or sr.shape[2] > hr[0] or sr.shape[3] > hr[1]:
+        raise ValueError(f"qualitative_grid: sr is {sr.shape[2]}x{sr.shape[3]}, pred {pred.shape[1]}x{pred.shape[2]} "
+                         f"and gt {hr[0]}x{hr[1]}; pred and gt must share the HR size, sr may be smaller "
+                         "(a native-16x16 generator, sr=rrdb_native)")
     if lr.shape[2] > hr[0] or lr.shape[3] > hr[1]:
         raise ValueError(f"qualitative_grid: lr ({lr.shape[2]}x{lr.shape[3]}) is larger than the HR size "
                          f"({hr[0]}x{hr[1]}); pass the low-resolution input as lr")
@@ -149,7 +150,7 @@ def qualitative_grid(
     _validate(lr_np, sr_np, pred_np, gt_np)
     if int(max_rows) < 1:
         raise ValueError(f"qualitative_grid: max_rows must be >= 1, got {max_rows}")
-    hr_size = (sr_np.shape[2], sr_np.shape[3])
+    hr_size = (gt_np.shape[1], gt_np.shape[2])   # the SR panel may be smaller (sr=rrdb_native): fitted below
     # Default: the HR size, kept within [128, 256] px so titles fit and big maps stay small.
     panel = int(panel_px) if panel_px is not None else min(max(max(hr_size), 128), 256)
     if panel < 16:

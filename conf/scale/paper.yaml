@@ -5,6 +5,8 @@ name: paper
 allow_random_weights: false   # every pretrained file must be there (python -m ulrzoo.weights scale=paper ...)
 hr: 384
 sr_in: 96           # the authors feed the generator the 16x16 image bicubic-upsampled to 96x96
+native_sr_out: 128  # sr=rrdb_native (not in the paper): the generator's output from the 16x16 frame (x8);
+                    # the segmenter runs at this size, its logits upsampled to hr. lr_size * 2^k, at most hr
 batch_size: 16
 epochs: {hr_seg: 100, sr_pretrain: 100, joint: 100}   # sr_pretrain: one phase (ESRGAN runs an L1 phase first)
 limit_train_batches: null

@@ -3,6 +3,8 @@ name: quick
 allow_random_weights: true    # a missing pretrained file: random init and one warning per run
 hr: 64              # HR image / output segmentation size
 sr_in: 16           # SR network input (the 16x16 LR image bicubic-upsampled to this size)
+native_sr_out: 32   # sr=rrdb_native: the generator's output from the 16x16 frame (x2); the segmenter runs
+                    # at this size, its logits upsampled to hr. lr_size * 2^k, at most hr
 batch_size: 8
 epochs: {hr_seg: 10, sr_pretrain: 3, joint: 6}
 limit_train_batches: 40     # batches per epoch (null = the whole train split)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import torch
 from torch import nn
+from torch.nn import functional as F
 
 from ulrzoo.metrics.boundary import BoundaryF
 from ulrzoo.metrics.color import MPICD
@@ -44,6 +45,8 @@ class TestMetrics(nn.Module):
         if self.image is not None:
             sr = sr.clamp(0, 1)
             self.image.update(sr, hr)
+            if tuple(label.shape[-2:]) != tuple(sr.shape[-2:]):   # an SR image smaller than HR (sr=rrdb_native)
+                label = F.interpolate(label[:, None].float(), size=sr.shape[-2:], mode="nearest-exact")[:, 0].long()
             self.mpicd.update(sr, label)
 
     def compute(self, with_segmentation: bool = True) -> dict:

@@ -7,8 +7,11 @@ Writes under --out (default reports/latest):
                                with a privacy evaluation (python -m ulrzoo.privacy) folder among the inputs also
                                table1 (raw P-non), table7 (SR P-non), table10 (per category), privacy_attack,
                                privacy_calibration, and Table 8's P-non column for the runs it scored; with
-                               navigation evaluations (python -m ulrzoo.nav.evaluate) table9
+                               navigation evaluations (python -m ulrzoo.nav.evaluate) table9; with deployment
+                               benches (python -m ulrzoo.bench --deploy --out DIR) deploy; claims (the paper's
+                               orderings under a paired t-test over seeds) where both methods of a claim have runs
   figures/<name>.png|.pdf      qualitative (Table 4's methods), alpha (Table 11), resolution and privacy (Table 8),
+                               speed (mIoU against ms/frame: the runs' own times and the bench's backends),
                                privacy_examples (one image per category at each resolution and through each model);
                                a figure without inputs is skipped
   report.md                    an index linking every file, then every table in markdown
@@ -26,7 +29,9 @@ import sys
 from pathlib import Path
 
 from ulrzoo.io import atomic_write_text
+from ulrzoo.report.claims import claims_table
 from ulrzoo.report.collect import Collection, ReportInputError, collect
+from ulrzoo.report.deploy import deploy_table
 from ulrzoo.report.figures import FigureOutcome, make_figures
 from ulrzoo.report.nav import nav_tables
 from ulrzoo.report.privacy import privacy_tables
@@ -113,16 +118,18 @@ def write_report(argv: list[str]) -> list[Path]:
     zoo = load_zoo()
     found = collect(args.dirs, zoo)
     nav = nav_tables(args.dirs)   # Table 9, when navigation evaluations (python -m ulrzoo.nav.evaluate) are given
-    if not found.records and not found.privacy and not nav:  # an empty or mistyped folder: no all-dash report
+    if not (found.records or found.privacy or nav or found.deploy):  # an empty or mistyped folder: no all-dash report
         raise ReportInputError(no_runs_message(args.dirs, found))
     written: list[Path] = []
     tables = []
     privacy = privacy_tables(found.privacy) if found.privacy else []   # only with a privacy evaluation among the inputs
-    for table in build_tables(found.records, zoo, paper_references()) + privacy + nav:
+    deploy = [deploy_table(found.deploy)] if found.deploy else []   # only with a deployment bench among the inputs
+    claims = [t for t in (claims_table(found.records, zoo),) if t is not None]   # only where both sides have runs
+    for table in build_tables(found.records, zoo, paper_references()) + claims + privacy + nav + deploy:
         files = [atomic_write_text(out / "tables" / f"{table.name}.{ext}", write(table)) for ext, write in WRITERS.items()]
         tables.append((table, files))
         written += files
-    figures = make_figures(found.records, zoo, out / "figures", privacy=found.privacy)
+    figures = make_figures(found.records, zoo, out / "figures", privacy=found.privacy, deploy=found.deploy)
     written += [p for f in figures for p in f.paths]
     command = "python -m ulrzoo.report " + shlex.join(argv)
     readme = None

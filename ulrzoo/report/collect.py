@@ -258,6 +258,12 @@ def is_privacy_results(results) -> bool:
             and isinstance(results["privacy"].get("rows"), list))
 
 
+def is_deploy_results(results) -> bool:
+    """A deployment bench's results.json (``python -m ulrzoo.bench --deploy --out``): a ``deploy`` block with rows."""
+    return (isinstance(results, dict) and "run" not in results and isinstance(results.get("deploy"), dict)
+            and isinstance(results["deploy"].get("rows"), list))
+
+
 def run_p_non(privacy: list[PrivacyResult]) -> dict[Path, dict]:
     """{run folder (resolved): {"P_non", "evaluator", "from", "segmentation"}} for every SR row whose model is a
     run folder or a run's weights.pt; the readability-aware VLM's P-non when measured, else the offline readers'.
@@ -287,6 +293,7 @@ class Collection:
     unfinished: list[Path]
     notes: list[str]
     privacy: list[PrivacyResult] = field(default_factory=list)
+    deploy: list[dict] = field(default_factory=list)   # deployment bench results (each with its "_path")
 
 
 def match_entry(result: RunResult, zoo: dict[str, ZooEntry]) -> ZooEntry | None:
@@ -330,7 +337,7 @@ def collect(dirs: list[str | os.PathLike], zoo: dict[str, ZooEntry] | None = Non
     """Find, load and group every finished run under `dirs`."""
     zoo = load_zoo() if zoo is None else zoo
     paths, unfinished = find_results(dirs)
-    runs, privacy, skipped = [], [], []
+    runs, privacy, deploy, skipped = [], [], [], []
     for path in paths:
         try:
             raw = json.loads(path.read_text())
@@ -341,6 +348,8 @@ def collect(dirs: list[str | os.PathLike], zoo: dict[str, ZooEntry] | None = Non
         elif isinstance(raw, dict) and "run" not in raw and isinstance(raw.get("attack"), dict):
             skipped.append(f"{path.parent}: a privacy attacker's training result (scored by python -m "
                            "ulrzoo.privacy attack=FOLDER, not a table row itself)")
+        elif is_deploy_results(raw):
+            deploy.append({**raw, "_path": str(path)})
         elif isinstance(raw, dict) and "run" not in raw and isinstance(raw.get("nav"), dict):
             continue   # a navigation evaluation: Table 9 reads it (ulrzoo.report.nav), it is no run
         else:
@@ -353,4 +362,4 @@ def collect(dirs: list[str | os.PathLike], zoo: dict[str, ZooEntry] | None = Non
         if score is not None and run.results.get("privacy") is None:
             run.results["privacy"] = score
     records, notes = group(runs, zoo)
-    return Collection(records=records, unfinished=unfinished, notes=skipped + notes, privacy=privacy)
+    return Collection(records=records, unfinished=unfinished, notes=skipped + notes, privacy=privacy, deploy=deploy)

@@ -287,8 +287,45 @@ def privacy_examples_figure(privacy: list[PrivacyResult], stem: Path) -> FigureO
                          f"privacy examples: {len(cats)} categories x {len(cols)} views")
 
 
+BENCH_MARKERS = {"eager": "o", "torchscript": "v", "pt2": "^", "onnx": "D"}
+
+
+def speed_figure(records: list[Record], results: list[dict], stem: Path) -> FigureOutcome:
+    """Test mIoU against ms/frame (log scale): each zoo record's own eager fp32 time (taken when it was tested)
+    and each trained-model row of the deployment bench (``python -m ulrzoo.bench --deploy --out``)."""
+    runs = []
+    for record in records:
+        seconds, miou = record.stat("seconds_per_image"), record.stat("mIoU")
+        if record.kind == "run" and seconds is not None and miou is not None:
+            runs.append((1000 * seconds.mean, miou.mean, f"{record.label} [{record.scale}]"))
+    bench = [(r["ms"], r["mIoU"], r) for res in results for r in res["deploy"]["rows"] if r.get("mIoU") is not None]
+    if not runs and not bench:
+        return FigureOutcome("speed", [], "speed figure skipped: no run with mIoU and s/image, no trained bench row")
+    fig = Figure(figsize=(6.0, 4.2))
+    ax = fig.subplots()
+    if runs:
+        ax.scatter([p[0] for p in runs], [p[1] for p in runs], marker="s", color="gray",
+                   label="runs (eager fp32, timed at test)")
+        for x, y, label in runs:
+            ax.annotate(label, (x, y), fontsize=5, xytext=(3, 2), textcoords="offset points", color="gray")
+    for backend, marker in BENCH_MARKERS.items():
+        mine = [(x, y, r) for x, y, r in bench if r["backend"] == backend]
+        if mine:
+            ax.scatter([p[0] for p in mine], [p[1] for p in mine], marker=marker, label=f"bench: {backend}")
+            for x, y, r in mine:
+                ax.annotate(f"{r['model']} {r['precision']}", (x, y), fontsize=5, xytext=(3, -6),
+                            textcoords="offset points")
+    ax.set_xscale("log")
+    ax.set_xlabel("ms per frame (batch 1, CPU; log scale)")
+    ax.set_ylabel("test mIoU")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=6, loc="best")
+    ax.set_title("Segmentation quality against speed (times from different runs are not comparable)", fontsize=8)
+    return FigureOutcome("speed", save_figure(fig, stem), f"speed figure: {len(runs)} runs, {len(bench)} bench rows")
+
+
 def make_figures(records: list[Record], zoo: dict[str, ZooEntry], out_dir: Path,
-                 privacy: list[PrivacyResult] = ()) -> list[FigureOutcome]:
+                 privacy: list[PrivacyResult] = (), deploy: list[dict] = ()) -> list[FigureOutcome]:
     """Every figure into `out_dir` (PNG + PDF each)."""
     out_dir = Path(out_dir)
     figures = [
@@ -296,6 +333,7 @@ def make_figures(records: list[Record], zoo: dict[str, ZooEntry], out_dir: Path,
         alpha_figure(records, zoo, out_dir / "alpha"),
         resolution_figure(records, zoo, out_dir / "resolution"),
         privacy_figure(records, zoo, out_dir / "privacy"),
+        speed_figure(records, list(deploy), out_dir / "speed"),
     ]
     if privacy:  # only with a privacy evaluation among the report's inputs
         figures.append(privacy_examples_figure(list(privacy), out_dir / "privacy_examples"))

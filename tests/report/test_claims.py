@@ -1,0 +1,69 @@
+"""The significance test of the paper's orderings: the textbook paired t-test, the verdicts, and the table."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from ulrzoo.report.claims import CLAIMS, claims_table, judge, paired_test, verdicts
+from ulrzoo.report.collect import collect
+from ulrzoo.zoo.registry import load_zoo
+
+# Student's sleep data (Cushny & Peebles 1905; R's `sleep`): extra hours of sleep under two drugs, 10 patients.
+# The textbook answer, R's t.test(extra ~ group, data = sleep, paired = TRUE): t = -4.0621, df = 9,
+# p-value = 0.002833 (two-sided), so 0.0014165 one-sided for drug 2 > drug 1.
+DRUG1 = [0.7, -1.6, -0.2, -1.2, -0.1, 3.4, 3.7, 0.8, 0.0, 2.0]
+DRUG2 = [1.9, 0.8, 1.1, 0.1, -0.1, 4.4, 5.5, 1.6, 4.6, 3.4]
+
+
+def test_paired_t_test_gives_the_textbook_answer():
+    t, p = paired_test(DRUG2, DRUG1)
+    assert t == pytest.approx(4.0621, abs=5e-5)
+    assert p == pytest.approx(0.002833 / 2, abs=5e-7)
+    t_rev, p_rev = paired_test(DRUG1, DRUG2)
+    assert t_rev == pytest.approx(-4.0621, abs=5e-5) and p_rev == pytest.approx(1 - 0.002833 / 2, abs=5e-7)
+    assert judge([1.0] * 10, t, p) == "holds" and judge([-1.0] * 10, t_rev, p_rev) == "reversed"
+
+
+def test_verdicts_without_noise_or_pairs():
+    assert paired_test([1, 2], [0, 1]) == (None, None)                     # the same gap at both seeds
+    assert judge([1.0, 1.0], None, None).startswith("holds")
+    assert judge([0.1], None, None).startswith("not testable")
+    assert judge([0.1, -0.1, 0.05], 0.3, 0.4) == "within seed noise"
+    with pytest.raises(ValueError, match="pairs"):
+        paired_test([1, 2, 3], [1, 2])
+
+
+def test_claims_list_the_papers_orderings():
+    assert CLAIMS[:3] == (("ours", "fjl-deep"), ("ours", "ours-wo-sad"), ("ours", "ours-wo-afe"))
+    assert ("fjl-deep", "mmtseg-deep") in CLAIMS and ("srpp-sam", "pp-sam") in CLAIMS
+    zoo = load_zoo()
+    assert all(a in zoo and b in zoo for a, b in CLAIMS)
+
+
+def fake(folder, zoo, pipeline, seed, miou):
+    folder.mkdir(parents=True)
+    run = {"pipeline": pipeline, "seg": "deeplab", "scale": "quick", "seed": seed, "data": "synthetic", "zoo": zoo,
+           "is_stage": False, "overrides": [f"+pipeline={pipeline}", "+seg=deeplab"]}
+    (folder / "results.json").write_text(json.dumps({"run": run, "test": {"mIoU": miou, "mAcc": 0.3}}))
+
+
+def test_claims_from_runs_pair_by_seed(tmp_path):
+    ours, fjl, wo_sad = [0.20, 0.22, 0.21], [0.15, 0.16, 0.17], [0.19, 0.23, 0.20]
+    for seed in range(3):
+        fake(tmp_path / f"ours{seed}", "ours", "ours", seed, ours[seed])
+        fake(tmp_path / f"fjl{seed}", "fjl-deep", "fjl", seed, fjl[seed])
+        fake(tmp_path / f"sad{seed}", "ours-wo-sad", "ours", seed, wo_sad[seed])
+    fake(tmp_path / "fjl9", "fjl-deep", "fjl", 9, 0.9)      # a seed only one side has: not a pair
+    records = collect([tmp_path]).records
+    found = {(v.better, v.worse): v for v in verdicts(records)}
+    v = found["ours", "fjl-deep"]
+    assert len(v.diffs) == 3 and v.verdict == "holds"
+    assert v.p == pytest.approx(paired_test(ours, fjl)[1])
+    assert found["ours", "ours-wo-sad"].verdict == "within seed noise"
+    table = claims_table(records, load_zoo())
+    labels = [r.label for r in table.rows]
+    assert "Ours > FJL Deep [quick/synthetic]: holds" in labels
+    assert table.rows[0].cells["pairs"].ours.mean == 3
+    assert claims_table([], load_zoo()) is None
