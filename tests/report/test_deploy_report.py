@@ -9,6 +9,8 @@ import json
 from ulrzoo.report.__main__ import main
 from ulrzoo.report.collect import collect
 
+from helpers.markdown import cell
+
 
 def bench_results(folder, rows):
     folder.mkdir(parents=True)
@@ -22,13 +24,6 @@ def row(model, backend, precision, ms, speedup, **extra):
     return {"model": model, "ckpt": None, "arch": "native", "scale": "medium", "backend": backend,
             "precision": precision, "threads": 1, "repeats": 20, "ms": ms, "fps": 1000 / ms, "gflop": 0.5,
             "speedup": speedup, **extra}
-
-
-def cell(md: str, label: str, header: str) -> str:
-    head = next(line for line in md.splitlines() if line.startswith("| method |"))
-    headers = [c.strip() for c in head.strip("|").split("|")]
-    line = next(line for line in md.splitlines() if line.startswith(f"| {label} |"))
-    return [c.strip() for c in line.strip("|").split("|")][headers.index(header)]
 
 
 def test_deploy_table_and_speed_figure(tmp_path):

@@ -11,6 +11,8 @@ from pathlib import Path
 
 from ulrzoo.report.__main__ import main
 
+from helpers.markdown import cell
+
 
 def pn(value, n=10):
     return {"p_non": value, "n": n, "leaked": round((1 - value) * n), "skipped": 0}
@@ -46,13 +48,6 @@ def report(*dirs, out):
     with contextlib.redirect_stdout(buf_out), contextlib.redirect_stderr(buf_err):
         rc = main([*map(str, dirs), "--out", str(out)])
     return rc, buf_err.getvalue()
-
-
-def cell(md: str, label: str, header: str) -> str:
-    head = next(line for line in md.splitlines() if line.startswith("| method |"))
-    headers = [c.strip() for c in head.strip("|").split("|")]
-    row = next(line for line in md.splitlines() if line.startswith(f"| {label} |"))
-    return [c.strip() for c in row.strip("|").split("|")][headers.index(header)]
 
 
 def test_privacy_tables_beside_the_paper_and_table8_p_non(tmp_path):
