@@ -62,3 +62,13 @@ def test_speed_figure_from_runs_alone(tmp_path):
     assert made.message == "speed figure: 1 runs, 0 bench rows" and made.paths[0].stat().st_size > 2000
     skipped = speed_figure([], [], tmp_path / "fig2" / "speed")
     assert skipped.paths == [] and "skipped" in skipped.message
+
+
+def test_the_bench_writes_what_the_report_reads(tmp_path):
+    from ulrzoo.bench import write_deploy_results
+
+    path = write_deploy_results(tmp_path / "bench", [row("ours", "onnx", "fp32", 10.0, 2.0)], "python -m ulrzoo.bench x")
+    raw = json.loads(path.read_text())
+    assert path.name == "results.json" and raw["deploy"]["command"] == "python -m ulrzoo.bench x"
+    assert "cpu" in raw["deploy"] and raw["deploy"]["rows"][0]["ms"] == 10.0
+    assert len(collect([tmp_path / "bench"]).deploy) == 1
