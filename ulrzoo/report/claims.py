@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from scipy import stats
 
 from ulrzoo.report.collect import Record, Stat
-from ulrzoo.report.tables import Cell, Column, Row, Table
+from ulrzoo.report.tables import OURS_ONLY, Cell, Column, Row, Table
 from ulrzoo.zoo.registry import ZooEntry
 
 ALPHA = 0.05
@@ -28,9 +28,9 @@ CLAIMS: tuple[tuple[str, str], ...] = (
     ("ours", "fjl-deep"), ("ours", "ours-wo-sad"), ("ours", "ours-wo-afe"),
     *((f"{a}-{b}", f"{c}-{b}") for b in BACKBONES for a, c in zip(FAMILIES, FAMILIES[1:])),
 )
-COLUMNS = (Column("diff", "Δ mIoU (A - B)", 4, diff=False), Column("diff_std", "std of Δ", 4, diff=False),
-           Column("pairs", "seed pairs", 0, diff=False), Column("t", "t", 2, diff=False),
-           Column("p", "p (one-sided)", 4, diff=False))
+COLUMNS = (Column("diff", "Δ mIoU (A - B)", 4, **OURS_ONLY), Column("diff_std", "std of Δ", 4, **OURS_ONLY),
+           Column("pairs", "seed pairs", 0, **OURS_ONLY), Column("t", "t", 2, **OURS_ONLY),
+           Column("p", "p (one-sided)", 4, **OURS_ONLY))
 
 
 @dataclass(frozen=True)

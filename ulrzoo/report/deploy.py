@@ -9,12 +9,12 @@ are not comparable; the ratios of one bench run are the claim.
 from __future__ import annotations
 
 from ulrzoo.report.collect import Stat, display_path
-from ulrzoo.report.tables import Cell, Column, Row, Table
+from ulrzoo.report.tables import OURS_ONLY, Cell, Column, Row, Table
 
-COLUMNS = (Column("ms", "ms/frame", 1, diff=False), Column("fps", "frames/s", 2, diff=False),
-           Column("gflop", "GFLOP", 1, diff=False), Column("speedup", "vs eager fp32", 2, diff=False),
-           Column("label_agreement", "labels = fp32", 4, diff=False), Column("mIoU", "mIoU", 4, diff=False),
-           Column("mIoU_change_points", "mIoU change (pt)", 2, diff=False))
+COLUMNS = (Column("ms", "ms/frame", 1, **OURS_ONLY), Column("fps", "frames/s", 2, **OURS_ONLY),
+           Column("gflop", "GFLOP", 1, **OURS_ONLY), Column("speedup", "vs eager fp32", 2, **OURS_ONLY),
+           Column("label_agreement", "labels = fp32", 4, **OURS_ONLY), Column("mIoU", "mIoU", 4, **OURS_ONLY),
+           Column("mIoU_change_points", "mIoU change (pt)", 2, **OURS_ONLY))
 
 
 def row_label(r: dict) -> str:

@@ -297,7 +297,7 @@ def speed_figure(records: list[Record], results: list[dict], stem: Path) -> Figu
     for record in records:
         seconds, miou = record.stat("seconds_per_image"), record.stat("mIoU")
         if record.kind == "run" and seconds is not None and miou is not None:
-            runs.append((1000 * seconds.mean, miou.mean, f"{record.label} [{record.scale}]"))
+            runs.append((1000 * seconds.mean, miou.mean, f"{record.label} [{record.scale}/{record.data}]"))
     bench = [(r["ms"], r["mIoU"], r) for res in results for r in res["deploy"]["rows"] if r.get("mIoU") is not None]
     if not runs and not bench:
         return FigureOutcome("speed", [], "speed figure skipped: no run with mIoU and s/image, no trained bench row")
@@ -308,13 +308,18 @@ def speed_figure(records: list[Record], results: list[dict], stem: Path) -> Figu
                    label="runs (eager fp32, timed at test)")
         for x, y, label in runs:
             ax.annotate(label, (x, y), fontsize=5, xytext=(3, 2), textcoords="offset points", color="gray")
+    def model_of(r: dict) -> str:
+        return f"{r['model']} [{r['scale']}]"
+
+    models = list(dict.fromkeys(model_of(r) for _, _, r in bench))
+    for i, model in enumerate(models):   # a colour per trained model, a marker per backend (legend only)
+        ax.scatter([], [], color=f"C{i}", marker="s", label=f"bench: {model}")
     for backend, marker in BENCH_MARKERS.items():
-        mine = [(x, y, r) for x, y, r in bench if r["backend"] == backend]
-        if mine:
-            ax.scatter([p[0] for p in mine], [p[1] for p in mine], marker=marker, label=f"bench: {backend}")
-            for x, y, r in mine:
-                ax.annotate(f"{r['model']} {r['precision']}", (x, y), fontsize=5, xytext=(3, -6),
-                            textcoords="offset points")
+        ax.scatter([], [], color="black", marker=marker, facecolors="none", label=backend)
+    for x, y, r in bench:
+        ax.scatter([x], [y], color=f"C{models.index(model_of(r))}", marker=BENCH_MARKERS.get(r["backend"], "o"))
+        if r["precision"] != "fp32":
+            ax.annotate(r["precision"], (x, y), fontsize=5, xytext=(3, -6), textcoords="offset points")
     ax.set_xscale("log")
     ax.set_xlabel("ms per frame (batch 1, CPU; log scale)")
     ax.set_ylabel("test mIoU")

@@ -16,12 +16,17 @@ from ulrzoo.zoo.registry import ZooEntry, entries_in
 
 @dataclass(frozen=True)
 class Column:
-    """A metric column: results.json key, header, decimals, and whether a difference to the paper is shown."""
+    """A metric column: results.json key, header, decimals, whether a difference to the paper is shown, and
+    whether the paper has such a number at all (no "paper" column for ulrzoo-only measurements)."""
 
     key: str
     header: str
     decimals: int = 4
     diff: bool = True
+    paper: bool = True
+
+
+OURS_ONLY = {"diff": False, "paper": False}   # Column settings of a measurement the paper has no number for
 
 
 @dataclass(frozen=True)

@@ -34,12 +34,12 @@ def fmt_stat(stat: Stat | None, decimals: int, pm: str = " ± ") -> str:
 def _headers(table: Table) -> list[str]:
     out = ["method", "n"]
     for col in table.columns:
-        out += [col.header, f"{col.header} paper"] + ([f"{col.header} Δ"] if col.diff else [])
+        out += [col.header] + ([f"{col.header} paper"] if col.paper else []) + ([f"{col.header} Δ"] if col.diff else [])
     return out
 
 
 def _cells(cell: Cell, col: Column, pm: str) -> list[str]:
-    out = [fmt_stat(cell.ours, col.decimals, pm), fmt(cell.paper, col.decimals)]
+    out = [fmt_stat(cell.ours, col.decimals, pm)] + ([fmt(cell.paper, col.decimals)] if col.paper else [])
     return out + ([fmt(cell.diff, col.decimals, signed=True)] if col.diff else [])
 
 
