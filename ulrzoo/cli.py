@@ -24,6 +24,22 @@ def boolean(value: str) -> bool:
     raise argparse.ArgumentTypeError(f"must be true or false, got {value!r}")
 
 
+def run_main(doc: str, work: Callable[[list[str]], Any], argv: list[str] | None,
+             errors: tuple[type[BaseException], ...]) -> int:
+    """The exit status of a ``python -m`` command: 0 after printing ``doc`` for -h/--help or when ``work(argv)``
+    returns, 2 with one ``error: ...`` line on stderr for any of ``errors`` (bad input the user can fix)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if any(a in ("-h", "--help") for a in argv):
+        print(doc)
+        return 0
+    try:
+        work(argv)
+    except errors as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
 class UsageError(ValueError):
     """Bad command-line arguments (exit status 2)."""
 

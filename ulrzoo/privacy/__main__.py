@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ulrzoo.cli import run_main
 from ulrzoo.data.folder import FolderDataError
 from ulrzoo.data.labels import LabelValueError
 from ulrzoo.errors import CheckpointFormatError, ConfigError
@@ -201,17 +202,8 @@ def run(argv: list[str]) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if any(a in ("-h", "--help") for a in argv):
-        print(__doc__)
-        return 0
-    try:
-        run(argv)
-    except (ConfigError, VLMError, FileNotFoundError, CheckpointFormatError, CorruptFileError, FolderDataError,
-            LabelValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    return 0
+    return run_main(__doc__, run, argv, (ConfigError, VLMError, FileNotFoundError, CheckpointFormatError,
+                                         CorruptFileError, FolderDataError, LabelValueError))
 
 
 if __name__ == "__main__":

@@ -29,6 +29,7 @@ from PIL import Image
 
 from ulrzoo import losses
 from ulrzoo.checkpoint import build_sr_part, instantiate_part, run_weights_file
+from ulrzoo.cli import run_main
 from ulrzoo.compose import compose
 from ulrzoo.config import check_weights
 from ulrzoo.data.degrade import upsample_input
@@ -141,16 +142,7 @@ def train(args: dict) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if any(a in ("-h", "--help") for a in argv):
-        print(__doc__)
-        return 0
-    try:
-        train(parse(argv))
-    except ConfigError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    return 0
+    return run_main(__doc__, lambda args: train(parse(args)), argv, (ConfigError,))
 
 
 if __name__ == "__main__":
