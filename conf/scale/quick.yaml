@@ -15,8 +15,9 @@ vit: {variant: vit_b, embed_dim: 96, depth: 2, num_heads: 2, global_attn_indexes
       pretrained: null}   # custom-size ViT: no published checkpoint fits, random init by design
 dformer: {variant: tiny, depths: [1, 1, 2, 1], pretrained: null}   # custom depths: random init by design
 vgg: {arch: vgg11, layer: conv4_2}
-agglomerative:      # the foundation-model feature extractor of `ours` (AFE)
-  _target_: ulrzoo.models.afe.TimmFeatures
-  model_name: resnet10t
-  weights: ${ulrzoo_weight:timm_${.model_name}}
-  allow_random: ${weights.allow_random}
+# The feature extractor of `ours` (AFE). No foundation model can be loaded offline at this scale, and a random
+# timm network's features are noise, so it is the hr_seg stage's frozen segmenter (afe=hr_seg, not in the
+# paper), which the cache holds and which carries real semantics. afe=timm gives the random resnet10t.
+agglomerative:
+  _target_: ulrzoo.models.afe.SegmenterFeatures
+  from_stage: hr_seg
