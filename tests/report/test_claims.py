@@ -8,6 +8,7 @@ import pytest
 
 from ulrzoo.report.claims import CLAIMS, claims_table, judge, paired_test, verdicts
 from ulrzoo.report.collect import collect
+from ulrzoo.report.readme import zoo_readme
 from ulrzoo.zoo.registry import load_zoo
 
 # Student's sleep data (Cushny & Peebles 1905; R's `sleep`): extra hours of sleep under two drugs, 10 patients.
@@ -42,11 +43,11 @@ def test_claims_list_the_papers_orderings():
     assert all(a in zoo and b in zoo for a, b in CLAIMS)
 
 
-def fake(folder, zoo, pipeline, seed, miou):
+def fake(folder, zoo, pipeline, seed, miou, **test):
     folder.mkdir(parents=True)
     run = {"pipeline": pipeline, "seg": "deeplab", "scale": "quick", "seed": seed, "data": "synthetic", "zoo": zoo,
            "is_stage": False, "overrides": [f"+pipeline={pipeline}", "+seg=deeplab"]}
-    (folder / "results.json").write_text(json.dumps({"run": run, "test": {"mIoU": miou, "mAcc": 0.3}}))
+    (folder / "results.json").write_text(json.dumps({"run": run, "test": {"mIoU": miou, "mAcc": 0.3, **test}}))
 
 
 def test_claims_from_runs_pair_by_seed(tmp_path):
@@ -67,3 +68,35 @@ def test_claims_from_runs_pair_by_seed(tmp_path):
     assert "Ours > FJL Deep [quick/synthetic]: holds" in labels
     assert table.rows[0].cells["pairs"].ours.mean == 3
     assert claims_table([], load_zoo()) is None
+
+
+def test_the_zoo_readme_says_which_orderings_reproduce(tmp_path):
+    ours, fjl, wo_sad = [0.20, 0.22, 0.21], [0.15, 0.16, 0.17], [0.19, 0.23, 0.20]
+    for seed in range(3):
+        fake(tmp_path / f"ours{seed}", "ours", "ours", seed, ours[seed])
+        fake(tmp_path / f"fjl{seed}", "fjl-deep", "fjl", seed, fjl[seed])
+        fake(tmp_path / f"sad{seed}", "ours-wo-sad", "ours", seed, wo_sad[seed])
+    text = zoo_readme(collect([tmp_path]).records, load_zoo(), "python -m ulrzoo.report X", "R")
+    section = text.split("## Which of the paper's orderings reproduce here")[1].split("## Reproduce")[0]
+    holds, rest = section.split("Do not reproduce")
+    p = paired_test(ours, fjl)[1]
+    # the gap: mean and sample std of [0.05, 0.06, 0.04]
+    assert f"- Ours > FJL Deep [quick/synthetic]: **holds** (Δ mIoU +0.0500 ± 0.0100 over 3 seed pairs, p = {p:.4f})" \
+        in holds
+    assert "(1 of 2)" in holds and "Ours w/o SAD" not in holds
+    assert "- Ours > Ours w/o SAD [quick/synthetic]: **within seed noise**" in rest
+    assert "## Which of the paper" not in zoo_readme([], load_zoo(), "cmd", "R")   # no runs: no section
+
+
+def test_the_boundary_term_is_tested_on_bf_and_miou_but_is_no_paper_ordering(tmp_path):
+    bf_ours, bf_boundary = [0.10, 0.12, 0.11], [0.14, 0.15, 0.16]
+    for seed in range(3):
+        fake(tmp_path / f"ours{seed}", "ours", "ours", seed, 0.20, BF=bf_ours[seed])
+        fake(tmp_path / f"bnd{seed}", "ours-boundary", "ours", seed, 0.20 + 0.01 * (seed - 1), BF=bf_boundary[seed])
+    records = collect([tmp_path]).records
+    rows = {r.label: r for r in claims_table(records, load_zoo()).rows}
+    bf = rows["Ours + boundary term (ulrzoo) > Ours [quick/synthetic] (BF): holds"]
+    assert bf.cells["p"].ours.mean == pytest.approx(paired_test(bf_boundary, bf_ours)[1])
+    assert bf.cells["diff"].ours.mean == pytest.approx(0.04)
+    assert "Ours + boundary term (ulrzoo) > Ours [quick/synthetic]: within seed noise" in rows
+    assert all(v.metric == "mIoU" and v.better != "ours-boundary" for v in verdicts(records))  # the paper's only

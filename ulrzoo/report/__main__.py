@@ -9,7 +9,8 @@ Writes under --out (default reports/latest):
                                privacy_calibration, and Table 8's P-non column for the runs it scored; with
                                navigation evaluations (python -m ulrzoo.nav.evaluate) table9; with deployment
                                benches (python -m ulrzoo.bench --deploy --out DIR) deploy; claims (the paper's
-                               orderings under a paired t-test over seeds) where both methods of a claim have runs
+                               orderings under a paired t-test over seeds) where both methods of a claim have runs;
+                               robustness where an eval used degrade_test= (python -m ulrzoo.eval ... degrade_test=sensor)
   figures/<name>.png|.pdf      qualitative (Table 4's methods), alpha (Table 11), resolution and privacy (Table 8),
                                speed (mIoU against ms/frame: the runs' own times and the bench's backends),
                                privacy_examples (one image per category at each resolution and through each model);
@@ -36,6 +37,7 @@ from ulrzoo.report.figures import FigureOutcome, make_figures
 from ulrzoo.report.nav import nav_tables
 from ulrzoo.report.privacy import privacy_tables
 from ulrzoo.report.readme import zoo_readme
+from ulrzoo.report.robustness import robustness_table
 from ulrzoo.report.tables import SPECS, Table, build_tables
 from ulrzoo.report.writers import to_csv, to_latex, to_markdown
 from ulrzoo.zoo.registry import OLD_TABLE_KEYS, ZooError, load_zoo, paper_references
@@ -125,7 +127,8 @@ def write_report(argv: list[str]) -> list[Path]:
     privacy = privacy_tables(found.privacy) if found.privacy else []   # only with a privacy evaluation among the inputs
     deploy = [deploy_table(found.deploy)] if found.deploy else []   # only with a deployment bench among the inputs
     claims = [t for t in (claims_table(found.records, zoo),) if t is not None]   # only where both sides have runs
-    for table in build_tables(found.records, zoo, paper_references()) + claims + privacy + nav + deploy:
+    robust = [t for t in (robustness_table(found.records),) if t is not None]   # only with degrade_test evals
+    for table in build_tables(found.records, zoo, paper_references()) + claims + robust + privacy + nav + deploy:
         files = [atomic_write_text(out / "tables" / f"{table.name}.{ext}", write(table)) for ext, write in WRITERS.items()]
         tables.append((table, files))
         written += files

@@ -28,7 +28,13 @@ CLAIMS: tuple[tuple[str, str], ...] = (
     ("ours", "fjl-deep"), ("ours", "ours-wo-sad"), ("ours", "ours-wo-afe"),
     *((f"{a}-{b}", f"{c}-{b}") for b in BACKBONES for a, c in zip(FAMILIES, FAMILIES[1:])),
 )
-COLUMNS = (Column("diff", "Δ mIoU (A - B)", 4, **OURS_ONLY), Column("diff_std", "std of Δ", 4, **OURS_ONLY),
+# ulrzoo's own hypotheses (not the paper's), as (better, worse, metric): the boundary term, which the paper's
+# discussion names as the fix for its weak BF, should raise BF without costing mIoU.
+EXTENSIONS: tuple[tuple[str, str, str], ...] = (
+    ("ours-boundary", "ours", "BF"), ("ours-boundary", "ours", "mIoU"),
+    ("ours-boundary-df", "ours-df", "BF"), ("ours-boundary-df", "ours-df", "mIoU"),
+)
+COLUMNS = (Column("diff", "Δ (A - B)", 4, **OURS_ONLY), Column("diff_std", "std of Δ", 4, **OURS_ONLY),
            Column("pairs", "seed pairs", 0, **OURS_ONLY), Column("t", "t", 2, **OURS_ONLY),
            Column("p", "p (one-sided)", 4, **OURS_ONLY))
 
@@ -39,6 +45,7 @@ class Verdict:
 
     better: str
     worse: str
+    metric: str
     data: str | None
     scale: str | None
     diffs: tuple[float, ...]
@@ -73,12 +80,13 @@ def judge(diffs: list[float], t: float | None, p: float | None) -> str:
     return "within seed noise"
 
 
-def verdicts(records: list[Record], metric: str = "mIoU") -> list[Verdict]:
-    """Every claim of CLAIMS that has runs of both sides, per (data, scale)."""
+def verdicts(records: list[Record],
+             claims: tuple[tuple[str, str, str], ...] = tuple((a, b, "mIoU") for a, b in CLAIMS)) -> list[Verdict]:
+    """Every claim (better, worse, metric) that has runs of both sides, per (data, scale); the paper's by default."""
     by_key: dict[tuple, Record] = {(r.name, r.data, r.scale): r for r in records if r.kind == "run"}
     settings = sorted({(r.data, r.scale) for r in records if r.kind == "run"}, key=str)
     out = []
-    for better, worse in CLAIMS:
+    for better, worse, metric in claims:
         for data, scale in settings:
             a, b = by_key.get((better, data, scale)), by_key.get((worse, data, scale))
             if a is None or b is None:
@@ -89,19 +97,27 @@ def verdicts(records: list[Record], metric: str = "mIoU") -> list[Verdict]:
             xs, ys = [va[s] for s in seeds], [vb[s] for s in seeds]
             t, p = paired_test(xs, ys)
             diffs = [x - y for x, y in zip(xs, ys)]
-            out.append(Verdict(better, worse, data, scale, tuple(diffs), t, p, judge(diffs, t, p)))
+            out.append(Verdict(better, worse, metric, data, scale, tuple(diffs), t, p, judge(diffs, t, p)))
     return out
+
+
+def claim_text(v: Verdict, zoo: dict[str, ZooEntry]) -> str:
+    """'Ours > FJL Deep [quick/synthetic]': the claim with the zoo's labels and the setting it was tested at (and
+    its metric, where that is not mIoU: '... (BF)')."""
+    def label(name: str) -> str:
+        return zoo[name].label if name in zoo else name
+    metric = "" if v.metric == "mIoU" else f" ({v.metric})"
+    return f"{label(v.better)} > {label(v.worse)} [{v.scale}/{v.data}]{metric}"
 
 
 def claims_table(records: list[Record], zoo: dict[str, ZooEntry]) -> Table | None:
     """The claims table, or None when no claim has runs of both of its methods."""
-    found = verdicts(records)
+    found = verdicts(records) + verdicts(records, EXTENSIONS)
     if not found:
         return None
     rows = []
     for v in found:
-        label = f"{zoo[v.better].label if v.better in zoo else v.better} > " \
-                f"{zoo[v.worse].label if v.worse in zoo else v.worse} [{v.scale}/{v.data}]: {v.verdict}"
+        label = f"{claim_text(v, zoo)}: {v.verdict}"
         diff = Stat.of(list(v.diffs))
         cells = {"diff": Cell(diff, None),
                  "diff_std": Cell(Stat.of([diff.std]) if diff is not None and diff.std is not None else None, None),
@@ -111,6 +127,7 @@ def claims_table(records: list[Record], zoo: dict[str, ZooEntry]) -> Table | Non
         rows.append(Row(label, None, cells, data=v.data, scale=v.scale))
     caption = ("The paper's orderings, tested on our runs: Student's paired t-test over seeds (scipy.stats.ttest_rel, "
                f"one-sided in the claim's direction, alpha = {ALPHA}), the pairs being the two methods' runs with the "
-               "same seed at the same data set and scale, on the test mIoU. 'holds' / 'reversed': p < alpha one way "
-               "or the other; 'within seed noise': neither. Not in the paper (it reports one run per method).")
+               "same seed at the same data set and scale, on the test mIoU (or the metric in brackets). 'holds' / "
+               "'reversed': p < alpha one way or the other; 'within seed noise': neither. Not in the paper (it "
+               "reports one run per method); the boundary term's rows test ulrzoo's own hypothesis.")
     return Table("claims", "Which of the paper's orderings hold beyond the seed noise", COLUMNS, rows, caption)

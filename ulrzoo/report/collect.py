@@ -80,8 +80,18 @@ class RunResult:
 
     @property
     def kind(self) -> str:
-        """'eval' for a zero-shot evaluation folder, 'run' for a training/test run."""
-        return "eval" if isinstance(self.results.get("eval"), dict) else "run"
+        """'run' for a training/test run; 'eval' for a zero-shot evaluation folder; 'robust' for an evaluation
+        whose test frames another degradation made (`python -m ulrzoo.eval ... degrade_test=NAME`)."""
+        block = self.results.get("eval")
+        if not isinstance(block, dict):
+            return "run"
+        return "robust" if block.get("degrade_test") else "eval"
+
+    @property
+    def degrade_test(self) -> str | None:
+        """The conf/degrade name that made an evaluation's test frames in place of the model's own (else None)."""
+        block = self.results.get("eval")
+        return (block.get("degrade_test") or None) if isinstance(block, dict) else None
 
     @property
     def run(self) -> dict:
@@ -94,7 +104,7 @@ class RunResult:
     @property
     def data(self) -> str | None:
         """The data set the test numbers are on: eval.data for an evaluation, run.data otherwise."""
-        return self.results["eval"].get("data") if self.kind == "eval" else self.run.get("data")
+        return self.results["eval"].get("data") if self.kind != "run" else self.run.get("data")
 
     @property
     def scale(self) -> str | None:
@@ -207,6 +217,7 @@ class Record:
     data: str | None
     scale: str | None
     runs: list[RunResult] = field(default_factory=list)
+    degrade_test: str | None = None   # kind 'robust': the degradation that made the test frames
 
     @property
     def pipeline(self) -> str:
@@ -320,14 +331,15 @@ def group(results: list[RunResult], zoo: dict[str, ZooEntry]) -> tuple[list[Reco
             continue
         method = entry.name if entry else ("other", result.run["pipeline"], result.run["seg"],
                                            tuple(sorted(run_identity(result.run.get("overrides") or []))))
-        key = (method, result.kind, result.data, result.scale)
-        records.setdefault(key, Record(entry, result.kind, result.data, result.scale)).runs.append(result)
+        key = (method, result.kind, result.data, result.scale, result.degrade_test)
+        records.setdefault(key, Record(entry, result.kind, result.data, result.scale,
+                                       degrade_test=result.degrade_test)).runs.append(result)
     if stages:
         kinds = ", ".join(f"{stages.count(k)} {k}" for k in sorted(set(stages)))
         notes.append(f"left out {len(stages)} stage result(s) that are no zoo entry ({kinds})")
     order = {name: i for i, name in enumerate(zoo)}
     ranked = sorted(records.values(), key=lambda r: (order.get(r.name, len(order)), r.label, r.kind,
-                                                     str(r.data), str(r.scale)))
+                                                     str(r.data), str(r.scale), str(r.degrade_test)))
     for record in ranked:
         record.runs.sort(key=lambda r: (str(r.seed), str(r.folder)))
     return ranked, notes

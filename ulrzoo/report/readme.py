@@ -8,6 +8,7 @@ from __future__ import annotations
 import shlex
 from pathlib import Path
 
+from ulrzoo.report.claims import ALPHA, Verdict, claim_text, verdicts
 from ulrzoo.report.collect import Record, Stat, display_path
 from ulrzoo.report.writers import DASH, fmt, fmt_stat
 from ulrzoo.zoo.registry import ZooEntry
@@ -73,6 +74,7 @@ def zoo_readme(records: list[Record], zoo: dict[str, ZooEntry], command: str, re
         lines += [_row(entry, r) for r in mine] or [_row(entry, None)]
     others = [r for r in runs if r.entry is None]
     lines += [_row(None, r) for r in others]
+    lines += _orderings(verdicts(records), zoo)
     lines += ["", "## Reproduce", ""]
     for record in runs:
         for result in record.runs:
@@ -81,6 +83,27 @@ def zoo_readme(records: list[Record], zoo: dict[str, ZooEntry], command: str, re
     if not runs:
         lines.append("No runs were given.")
     return "\n".join(lines) + "\n"
+
+
+def _orderings(found: list[Verdict], zoo: dict[str, ZooEntry]) -> list[str]:
+    """The paper's orderings, split into those that hold beyond the seed noise here and those that do not."""
+    if not found:
+        return []
+
+    def line(v: Verdict) -> str:
+        diff = Stat.of(list(v.diffs))
+        gap = fmt(diff.mean, 4, signed=True) + (f" ± {fmt(diff.std, 4)}" if diff.std is not None else "")
+        p = f", p = {v.p:.4f}" if v.p is not None else ""
+        return (f"- {claim_text(v, zoo)}: **{v.verdict}** "
+                f"(Δ mIoU {gap} over {len(v.diffs)} seed pair{'s' * (len(v.diffs) != 1)}{p})")
+
+    holds = [v for v in found if v.verdict.startswith("holds")]
+    rest = [v for v in found if not v.verdict.startswith("holds")]
+    return ["", "## Which of the paper's orderings reproduce here", "",
+            f"Student's paired t-test over seeds on the test mIoU, one-sided, alpha = {ALPHA} "
+            "(`ulrzoo/report/claims.py`; the report's `claims` table has t and p).", "",
+            f"Reproduce ({len(holds)} of {len(found)}):", "", *(map(line, holds) if holds else ["- none"]), "",
+            f"Do not reproduce ({len(rest)} of {len(found)}):", "", *(map(line, rest) if rest else ["- none"])]
 
 
 def default_readme_path() -> Path:
