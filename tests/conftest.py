@@ -8,6 +8,10 @@ Both functions are session-scoped fixtures, so module-scoped fixtures (a shared 
 `tmp_path_factory`) can request them too. Constants for parametrize come from the package itself
 (`ulrzoo.plan.PIPELINES`, `ulrzoo.compose.choices("seg")`); import-time helpers live in tests/helpers/.
 
+Disk: a module's real runs (module-scoped fixtures from `tmp_path_factory`) write checkpoints of tens of MB
+each; they are deleted when the module is done, unless one of its tests failed (pytest keeps a failed
+function-scoped tmp_path too: `tmp_path_retention_policy = "failed"` in pyproject.toml).
+
 Markers: `slow` (deselected by default, see pyproject.toml) and `gpu` (skipped here when
 torch.cuda.is_available() is false). The suite runs on two pytest-xdist workers, a test file per worker
 (`-n 2 --dist loadfile` in pyproject.toml: module-scoped runs stay in one process); `-n 0` runs in one.
@@ -16,6 +20,7 @@ torch.cuda.is_available() is false). The suite runs on two pytest-xdist workers,
 from __future__ import annotations
 
 import os
+import shutil
 
 import pytest
 
@@ -78,3 +83,27 @@ def pytest_collection_modifyitems(config, items):
     skip = pytest.mark.skip(reason="needs a CUDA device: torch.cuda.is_available() is false here")
     for item in gpu_items:
         item.add_marker(skip)
+
+
+_FAILED_MODULES: set[str] = set()   # modules with a failed test: their files stay for debugging
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(item, call):
+    report = yield
+    if report.failed:
+        _FAILED_MODULES.add(item.nodeid.split("::")[0])
+    return report
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _delete_module_files_when_done(request, tmp_path_factory):
+    """What this module's tests and fixtures wrote under the session's tmp folder goes once the module is done:
+    the suite's real runs would otherwise pile up to several GB on a small CI disk. Autouse, so it is set up
+    before (and torn down after) every other module-scoped fixture."""
+    base = tmp_path_factory.getbasetemp()
+    before = set(base.iterdir())
+    yield
+    if request.node.nodeid not in _FAILED_MODULES:
+        for path in set(base.iterdir()) - before:
+            shutil.rmtree(path, ignore_errors=True)

@@ -26,6 +26,7 @@ SWEEPS = {  # the entries each sweep runs, as the brief and the paper's tables d
     "alpha": ["ours-alpha0.1", "ours", "ours-alpha0.5", "ours-alpha0.7"],
     "resolution": ["ours-8", "ours", "ours-32", "pp384-sam"],
     "ours_backbones": ["ours", "ours-df", "ours-sam"],
+    "boundary": ["ours", "ours-boundary", "ours-df", "ours-boundary-df"],
     "privacy": ["ours-8", "ours", "ours-32"],
     "nav": ["fjl-deep", "mmtseg-df", "ours", "pp384-sam"],
     "sam_heads": [n for row in ("pp384-sam", "pp-sam", "srpp-sam", "mmtsr-sam", "mmtseg-sam", "fjl-sam")
