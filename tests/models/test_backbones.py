@@ -17,6 +17,8 @@ from ulrzoo.compose import choices
 from ulrzoo.config import compose
 from ulrzoo.run import build, build_module
 
+from helpers.stages import no_stage
+
 NUM_CLASSES = 14
 # Every backbone in conf/seg/, plus the variants a seg config's own switch makes: name -> overrides.
 VARIANTS = {**{seg: [f"+seg={seg}"] for seg in choices("seg")},
@@ -158,8 +160,7 @@ def test_state_dict_round_trip(seg, tmp_path):
 def test_trainable_segmenter_parameters_per_pipeline(pipeline, seg, tmp_path, tiny_cfg):
     base, extra = VARIANTS[seg][0].removeprefix("+seg="), VARIANTS[seg][1:]
     cfg, _ = tiny_cfg(pipeline, base, tmp_path, *extra)
-    no_stage = [f"pipeline.{part}_from=init" for part in ("sr", "seg") if cfg.pipeline[f"{part}_from"] == "stage"]
-    cfg, _ = tiny_cfg(pipeline, base, tmp_path, *extra, *no_stage)
+    cfg, _ = tiny_cfg(pipeline, base, tmp_path, *extra, *no_stage(cfg))
     module = build_module(cfg, stages={})
 
     named = dict(module.seg.named_parameters())

@@ -13,6 +13,8 @@ from ulrzoo.plan import Plan
 from ulrzoo.run import build_module
 from ulrzoo.zoo.registry import get_entry
 
+from helpers.stages import FRESH_AFE
+
 
 def halves(height: int = 6, width: int = 6) -> torch.Tensor:
     """Class 0 on the left half, class 1 on the right: one vertical boundary between columns 2 and 3."""
@@ -69,7 +71,7 @@ def test_zoo_entries_weight_the_boundary_term(entry, seg):
 
 def test_a_training_step_computes_and_adds_the_term(tiny_cfg, tmp_path):
     cfg, _ = tiny_cfg("ours", "deeplab", tmp_path, "pipeline.weights.boundary=2.0", "pipeline.sr_from=init",
-                      "pipeline.seg_from=init")
+                      "pipeline.seg_from=init", FRESH_AFE)
     module = build_module(cfg, stages={}).eval()
     g = torch.Generator().manual_seed(0)
     label = halves(32, 32).repeat(2, 1, 1)

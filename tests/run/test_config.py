@@ -44,7 +44,9 @@ def test_dformer_variant_by_scale():
 
 def test_ablations_are_config_deltas():
     ours = compose(["+pipeline=ours", "+seg=deeplab"])
-    assert ours.disc.num_classes == 14 and ours.afe._target_.endswith("TimmFeatures")
+    # the quick scale's AFE: the hr_seg stage's segmenter (afe=hr_seg), offline and task-aware
+    assert ours.disc.num_classes == 14 and ours.afe._target_.endswith("SegmenterFeatures")
+    assert ours.afe.from_stage == "hr_seg"
     no_sad = compose(["+pipeline=ours", "+seg=deeplab", "disc=rgb"])
     assert no_sad.disc.num_classes == 0
     no_afe = compose(["+pipeline=ours", "+seg=deeplab", "afe=vgg"])

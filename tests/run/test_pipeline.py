@@ -17,6 +17,8 @@ from ulrzoo.losses import NonFiniteLossError, check_finite, combine
 from ulrzoo.plan import PIPELINES
 from ulrzoo.run import build_module
 
+from helpers.stages import FRESH_AFE
+
 SEGS = tuple(choices("seg"))  # every backbone in conf/seg/
 
 EXPECTED_TERMS = {
@@ -31,8 +33,8 @@ STAGE_FED = {"pp": ("seg",), "sr_pp": ("sr", "seg"), "mmt_sr": ("sr", "seg"), "m
 
 
 def _no_stage(pipeline: str) -> list[str]:
-    """Build the parts a pipeline would take from its stages fresh instead."""
-    return [f"pipeline.{part}_from=init" for part in STAGE_FED[pipeline]]
+    """Build the parts a pipeline would take from its stages fresh instead (ours' AFE too: afe=timm)."""
+    return [f"pipeline.{part}_from=init" for part in STAGE_FED[pipeline]] + ([FRESH_AFE] if pipeline == "ours" else [])
 
 
 def _snapshot(module: torch.nn.Module | None) -> dict:

@@ -14,6 +14,8 @@ import torch
 from ulrzoo import losses
 from ulrzoo.run import build_module
 
+from helpers.stages import no_stage
+
 
 def _log_softmax(x: np.ndarray, axis: int) -> np.ndarray:
     m = x.max(axis=axis, keepdims=True)
@@ -22,7 +24,8 @@ def _log_softmax(x: np.ndarray, axis: int) -> np.ndarray:
 
 @pytest.mark.parametrize("pipeline", ["fjl", "ours"])
 def test_total_loss_is_the_papers_formula(pipeline, tiny_cfg, tmp_path):
-    cfg, _ = tiny_cfg(pipeline, "deeplab", tmp_path, "pipeline.sr_from=init", "pipeline.seg_from=init")
+    cfg, _ = tiny_cfg(pipeline, "deeplab", tmp_path)
+    cfg, _ = tiny_cfg(pipeline, "deeplab", tmp_path, *no_stage(cfg))
     torch.manual_seed(0)
     module = build_module(cfg, stages={}).eval()
     g = torch.Generator().manual_seed(1)

@@ -151,12 +151,13 @@ def test_timm_afe_from_the_hf_cache(env, over):
     reference = timm.create_model("resnet10t", pretrained=False)
     data = save({k: v.contiguous() for k, v in reference.state_dict().items()})
     file = hf_snapshot_file(env / "hf" / "hub", "timm/resnet10t.c3_in1k", "0123abcd", "model.safetensors", data)
-    cfg = compose(["+pipeline=ours", "+seg=deeplab", *over(env)])
+    cfg = compose(["+pipeline=ours", "+seg=deeplab", "afe=timm", *over(env)])
     assert cfg.afe.weights == str(file)
     afe = build(cfg.afe)
     torch.testing.assert_close(afe.model.conv1[0].weight, reference.conv1[0].weight, rtol=0, atol=0)
     # weights.search_caches=false: only weights_dir counts, so the AFE starts random
-    assert compose(["+pipeline=ours", "+seg=deeplab", *over(env, "weights.search_caches=false")]).afe.weights is None
+    assert compose(["+pipeline=ours", "+seg=deeplab", "afe=timm",
+                    *over(env, "weights.search_caches=false")]).afe.weights is None
 
 
 def test_sam_checkpoint_for_1024_is_resized_on_load(env, over):
@@ -310,7 +311,7 @@ def test_paper_scale_missing_files_are_one_config_error(env):
 
 
 def test_quick_scale_warns_exactly_once_and_models_stay_quiet(env, over):
-    cfg = compose(["+pipeline=ours", "+seg=deeplab", *over(env, "weights.search_caches=false")])
+    cfg = compose(["+pipeline=ours", "+seg=deeplab", "afe=timm", *over(env, "weights.search_caches=false")])
     assert cfg.seg.encoder_weights is None and cfg.afe.weights is None and cfg.metrics.lpips_weights is None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
