@@ -174,6 +174,8 @@ entries:
     tables: [table3]
     paper:
       table3: {mIoU: 0.3021, mAcc: 0.4503, seconds_per_image: 0.0525}
+  # At scale=quick and scale=medium the AFE of ours (and ours-wo-sad) is afe=hr_seg, not in the paper
+  # (conf/scale/quick.yaml: the hr_seg stage's frozen segmenter; RADIOv2.5-g needs a download and a GPU).
   - name: ours
     label: Ours
     overrides: [+pipeline=ours, +seg=deeplab]

@@ -62,7 +62,9 @@ def zoo_readme(records: list[Record], zoo: dict[str, ZooEntry], command: str, re
         "",
         "Our numbers are mean ± sample std over seeds (n runs); quick-scale or synthetic-data numbers are NOT "
         "comparable to the paper's (SUN RGB-D test, paper scale; times on an RTX 4060 laptop GPU). "
-        "\"paper from\" names the paper table the paper's numbers come from.",
+        "\"paper from\" names the paper table the paper's numbers come from. At the quick and medium scales the "
+        "feature extractor of Ours (and of Ours w/o SAD) is the hr_seg stage's frozen segmenter (`afe=hr_seg`, "
+        "not in the paper; the paper's RADIOv2.5-g cannot run offline on a CPU).",
         "",
         "| entry | label | overrides | n | mIoU | mAcc | s/img | paper mIoU | paper mAcc | paper s/img | paper from "
         "| Δ mIoU | Δ mAcc | Δ s/img | run folders |",
