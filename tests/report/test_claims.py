@@ -83,8 +83,12 @@ def test_the_zoo_readme_says_which_orderings_reproduce(tmp_path):
     # the gap: mean and sample std of [0.05, 0.06, 0.04]
     assert f"- Ours > FJL Deep [quick/synthetic]: **holds** (Δ mIoU +0.0500 ± 0.0100 over 3 seed pairs, p = {p:.4f})" \
         in holds
-    assert "(1 of 2)" in holds and "Ours w/o SAD" not in holds
+    assert "(1 of 2 tested)" in holds and "Ours w/o SAD" not in holds
     assert "- Ours > Ours w/o SAD [quick/synthetic]: **within seed noise**" in rest
+    assert "Not testable yet" not in text
+    fake(tmp_path / "wo_afe0", "ours-wo-afe", "ours", 0, 0.1)   # one seed: listed apart, not counted as tested
+    untested = zoo_readme(collect([tmp_path]).records, load_zoo(), "cmd", "R").split("Not testable yet")[1]
+    assert "- Ours > Ours w/o AFE [quick/synthetic]: **not testable" in untested
     assert "## Which of the paper" not in zoo_readme([], load_zoo(), "cmd", "R")   # no runs: no section
 
 

@@ -99,13 +99,18 @@ def _orderings(found: list[Verdict], zoo: dict[str, ZooEntry]) -> list[str]:
         return (f"- {claim_text(v, zoo)}: **{v.verdict}** "
                 f"(Δ mIoU {gap} over {len(v.diffs)} seed pair{'s' * (len(v.diffs) != 1)}{p})")
 
+    untested = [v for v in found if v.verdict.startswith("not testable")]
     holds = [v for v in found if v.verdict.startswith("holds")]
-    rest = [v for v in found if not v.verdict.startswith("holds")]
-    return ["", "## Which of the paper's orderings reproduce here", "",
-            f"Student's paired t-test over seeds on the test mIoU, one-sided, alpha = {ALPHA} "
-            "(`ulrzoo/report/claims.py`; the report's `claims` table has t and p).", "",
-            f"Reproduce ({len(holds)} of {len(found)}):", "", *(map(line, holds) if holds else ["- none"]), "",
-            f"Do not reproduce ({len(rest)} of {len(found)}):", "", *(map(line, rest) if rest else ["- none"])]
+    rest = [v for v in found if v not in holds and v not in untested]
+    tested = len(found) - len(untested)
+    lines = ["", "## Which of the paper's orderings reproduce here", "",
+             f"Student's paired t-test over seeds on the test mIoU, one-sided, alpha = {ALPHA} "
+             "(`ulrzoo/report/claims.py`; the report's `claims` table has t and p).", "",
+             f"Reproduce ({len(holds)} of {tested} tested):", "", *(map(line, holds) if holds else ["- none"]), "",
+             f"Do not reproduce ({len(rest)} of {tested} tested):", "", *(map(line, rest) if rest else ["- none"])]
+    if untested:
+        lines += ["", "Not testable yet (fewer than 2 seeds with both methods):", "", *map(line, untested)]
+    return lines
 
 
 def default_readme_path() -> Path:
