@@ -50,18 +50,25 @@ def fake(folder, zoo, pipeline, seed, miou, **test):
     (folder / "results.json").write_text(json.dumps({"run": run, "test": {"mIoU": miou, "mAcc": 0.3, **test}}))
 
 
-def test_claims_from_runs_pair_by_seed(tmp_path):
-    ours, fjl, wo_sad = [0.20, 0.22, 0.21], [0.15, 0.16, 0.17], [0.19, 0.23, 0.20]
+OURS, FJL, WO_SAD = [0.20, 0.22, 0.21], [0.15, 0.16, 0.17], [0.19, 0.23, 0.20]   # test mIoU at seeds 0, 1, 2
+
+
+def three_seeds(tmp_path):
+    """Ours, FJL Deep and Ours w/o SAD at seeds 0-2: Ours beats FJL at every seed, w/o SAD only at some."""
     for seed in range(3):
-        fake(tmp_path / f"ours{seed}", "ours", "ours", seed, ours[seed])
-        fake(tmp_path / f"fjl{seed}", "fjl-deep", "fjl", seed, fjl[seed])
-        fake(tmp_path / f"sad{seed}", "ours-wo-sad", "ours", seed, wo_sad[seed])
+        fake(tmp_path / f"ours{seed}", "ours", "ours", seed, OURS[seed])
+        fake(tmp_path / f"fjl{seed}", "fjl-deep", "fjl", seed, FJL[seed])
+        fake(tmp_path / f"sad{seed}", "ours-wo-sad", "ours", seed, WO_SAD[seed])
+
+
+def test_claims_from_runs_pair_by_seed(tmp_path):
+    three_seeds(tmp_path)
     fake(tmp_path / "fjl9", "fjl-deep", "fjl", 9, 0.9)      # a seed only one side has: not a pair
     records = collect([tmp_path]).records
     found = {(v.better, v.worse): v for v in verdicts(records)}
     v = found["ours", "fjl-deep"]
     assert len(v.diffs) == 3 and v.verdict == "holds"
-    assert v.p == pytest.approx(paired_test(ours, fjl)[1])
+    assert v.p == pytest.approx(paired_test(OURS, FJL)[1])
     assert found["ours", "ours-wo-sad"].verdict == "within seed noise"
     table = claims_table(records, load_zoo())
     labels = [r.label for r in table.rows]
@@ -71,15 +78,11 @@ def test_claims_from_runs_pair_by_seed(tmp_path):
 
 
 def test_the_zoo_readme_says_which_orderings_reproduce(tmp_path):
-    ours, fjl, wo_sad = [0.20, 0.22, 0.21], [0.15, 0.16, 0.17], [0.19, 0.23, 0.20]
-    for seed in range(3):
-        fake(tmp_path / f"ours{seed}", "ours", "ours", seed, ours[seed])
-        fake(tmp_path / f"fjl{seed}", "fjl-deep", "fjl", seed, fjl[seed])
-        fake(tmp_path / f"sad{seed}", "ours-wo-sad", "ours", seed, wo_sad[seed])
+    three_seeds(tmp_path)
     text = zoo_readme(collect([tmp_path]).records, load_zoo(), "python -m ulrzoo.report X", "R")
     section = text.split("## Which of the paper's orderings reproduce here")[1].split("## Reproduce")[0]
     holds, rest = section.split("Do not reproduce")
-    p = paired_test(ours, fjl)[1]
+    p = paired_test(OURS, FJL)[1]
     # the gap: mean and sample std of [0.05, 0.06, 0.04]
     assert f"- Ours > FJL Deep [quick/synthetic]: **holds** (Δ mIoU +0.0500 ± 0.0100 over 3 seed pairs, p = {p:.4f})" \
         in holds
