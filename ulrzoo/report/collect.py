@@ -82,10 +82,9 @@ class RunResult:
     def kind(self) -> str:
         """'run' for a training/test run; 'eval' for a zero-shot evaluation folder; 'robust' for an evaluation
         whose test frames another degradation made (`python -m ulrzoo.eval ... degrade_test=NAME`)."""
-        block = self.results.get("eval")
-        if not isinstance(block, dict):
+        if not isinstance(self.results.get("eval"), dict):
             return "run"
-        return "robust" if block.get("degrade_test") else "eval"
+        return "robust" if self.degrade_test else "eval"
 
     @property
     def degrade_test(self) -> str | None:
