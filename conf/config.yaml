@@ -27,7 +27,7 @@ count_background: true   # the authors' evaluator counts class 0 (background) as
 optim:                    # the optimiser of every trained part and of the discriminator (a partial: params later)
   _target_: torch.optim.Adam
   _partial_: true
-  lr: 1.0e-4
+  lr: ${scale.lr}         # paper 1e-4; the quick scale's recipe says why it differs
   betas: [0.9, 0.999]
   weight_decay: 0.0
 

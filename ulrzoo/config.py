@@ -111,6 +111,8 @@ VALUE_RULES: tuple[tuple[str, Rule], ...] = (
     ("weights.allow_random", BOOLEAN), ("weights.search_caches", BOOLEAN), ("scale.allow_random_weights", BOOLEAN),
     ("scale.vit.embed_dim", integer(1, null=True)), ("scale.vit.depth", integer(1, null=True)),
     ("scale.vit.num_heads", integer(1, null=True)), ("scale.vit.window_size", integer(1)),
+    ("scale.vit.patch_size", integer(1)), ("scale.lr", number(0.0, low_open=True)),
+    ("scale.sr_bicubic_skip", BOOLEAN), ("sr.bicubic_skip", BOOLEAN), ("seg.train_encoder", BOOLEAN),
     ("data.dataset.seed", integer(0, 2**32 - 1)), ("disc.num_classes", integer(0)),
     ("seg.output_stride", Rule(lambda v: v in (8, 16) and _is_int(v), "8 or 16")),
     ("seg.drop_path_rate", number(0.0, 1.0, high_open=True)), ("seg.bn_eps", number(0.0, low_open=True)),

@@ -10,5 +10,6 @@ defaults:
 name: medium
 hr: 128             # HR image / output segmentation size
 sr_in: 32           # SR network input (the 16x16 LR image bicubic-upsampled to this size)
+vit: {patch_size: 16}   # the same 8x8 token grid as quick's on the 128 image
 native_sr_out: 64   # sr=rrdb_native: the generator's output from the 16x16 frame (x4); the segmenter runs at
                     # this size, its logits upsampled to hr. lr_size * 2^k, at most hr

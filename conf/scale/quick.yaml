@@ -6,12 +6,20 @@ sr_in: 16           # SR network input (the 16x16 LR image bicubic-upsampled to 
 native_sr_out: 32   # sr=rrdb_native: the generator's output from the 16x16 frame (x2); the segmenter runs
                     # at this size, its logits upsampled to hr. lr_size * 2^k, at most hr
 batch_size: 8
-epochs: {hr_seg: 10, sr_pretrain: 3, joint: 6}
+# The quick recipe departs from the paper's optimiser settings (paper.yaml keeps them exact) because a few CPU
+# minutes of training from random weights are not the paper's 100 epochs from pretrained ones. With lr 1e-4,
+# epochs {hr_seg: 10, sr_pretrain: 3, joint: 6}, 16x16 ViT patches and a plain RRDB, the main command learned
+# only floor, wall and ceiling (bed, chair, sofa, table IoU <= .002). In the same budget this recipe gives
+# each of them >= .10 (docs/FIDELITY.md, "The quick recipe"):
+lr: 1.0e-3          # optim.lr: from random init, 1e-4 barely moves in 400 steps
+epochs: {hr_seg: 40, sr_pretrain: 1, joint: 2}   # most of the budget to the cheap HR segmenter the runs start from
 limit_train_batches: 40     # batches per epoch (null = the whole train split)
 limit_val_batches: null
 rrdb: {num_block: 2, num_feat: 32, growth: 16}
+sr_bicubic_skip: true   # the generator learns a residual over bicubic: one SR epoch cannot learn the identity
 resnet_depth: 18
 vit: {variant: vit_b, embed_dim: 96, depth: 2, num_heads: 2, global_attn_indexes: [1], window_size: 4,
+      patch_size: 8,      # an 8x8 token grid on the 64 image (the paper: 24x24 on 384); 16 left 4x4 tokens
       pretrained: null}   # custom-size ViT: no published checkpoint fits, random init by design
 dformer: {variant: tiny, depths: [1, 1, 2, 1], pretrained: null}   # custom depths: random init by design
 vgg: {arch: vgg11, layer: conv4_2}

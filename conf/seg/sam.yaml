@@ -15,6 +15,10 @@ depth: ${scale.vit.depth}
 num_heads: ${scale.vit.num_heads}
 global_attn_indexes: ${scale.vit.global_attn_indexes}
 window_size: ${scale.vit.window_size}
+patch_size: ${scale.vit.patch_size}     # paper 16 (SAM's); quick 8: see conf/scale/quick.yaml
+# train_encoder: true also trains the original encoder's weights (false: the paper's adapter protocol). At the
+#   quick scale's random init it made no difference (hr_seg test mIoU .131 vs .132), so it stays false.
+train_encoder: false
 checkpoint: ${ulrzoo_weight:${scale.vit.pretrained}}   # sam_vit_b_01ec64.pth ...; null key = random by design
 allow_random: ${weights.allow_random}
 # head: conv = ulrzoo's light conv head (0.17 M, random init; the default: the paper only says it equips SAM with

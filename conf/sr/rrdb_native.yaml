@@ -7,5 +7,6 @@ _target_: ulrzoo.models.sr.RRDBNet
 num_block: ${scale.rrdb.num_block}
 num_feat: ${scale.rrdb.num_feat}
 growth: ${scale.rrdb.growth}
+bicubic_skip: ${scale.sr_bicubic_skip}   # quick / medium: learn a residual over bicubic (not in the paper)
 scale: ${ulrzoo_div:${scale.native_sr_out},${degrade.lr_size}}   # native frame -> native_sr_out (a power of two)
 in_size: ${degrade.lr_size}                                       # no bicubic copy: the frame as the camera gives it

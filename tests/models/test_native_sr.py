@@ -65,7 +65,9 @@ def test_medium_is_quick_at_hr_128():
     quick = OmegaConf.to_container(compose(["+pipeline=ours", "+seg=deeplab"]).scale, resolve=True)
     medium = OmegaConf.to_container(compose(["+pipeline=ours", "+seg=deeplab", "scale=medium"]).scale, resolve=True)
     differ = {k for k in quick.keys() | medium.keys() if quick.get(k) != medium.get(k)}
-    assert differ == {"name", "hr", "sr_in", "native_sr_out"}
+    assert differ == {"name", "hr", "sr_in", "native_sr_out", "vit"}
+    assert {k for k in quick["vit"] if quick["vit"][k] != medium["vit"][k]} == {"patch_size"}
+    assert medium["hr"] // medium["vit"]["patch_size"] == quick["hr"] // quick["vit"]["patch_size"]   # the same token grid
     assert (medium["hr"], medium["sr_in"], medium["native_sr_out"]) == (128, 32, 64)
 
 

@@ -77,6 +77,26 @@ def test_only_adapters_and_head_train_and_receive_gradients() -> None:
     assert sum(is_adapter(n) for n in trainable) == 2 * 2 * 4  # 2 blocks x 2 adapters x (2 weights + 2 biases)
 
 
+def test_train_encoder_makes_every_encoder_weight_train() -> None:
+    model = tiny_model(train_encoder=True)
+    model(torch.rand(2, 3, 64, 64)).square().mean().backward()
+    assert set(model.trainable_parameter_names()) == {n for n, _ in model.named_parameters()}
+    # The zero-initialised adapters pass no gradient to their first layer; every original weight gets one.
+    encoder = {"encoder." + n: p for n, p in model.encoder.named_parameters() if not is_adapter(n)}
+    for name, param in encoder.items():
+        assert param.grad is not None and param.grad.abs().sum() > 0, name
+
+
+@pytest.mark.parametrize("patch", [4, 8])
+def test_smaller_patch_gives_a_finer_token_grid(patch: int) -> None:
+    model = tiny_model(patch_size=patch).eval()
+    x = torch.rand(1, 3, 64, 64)
+    assert model.encode(model.normalize(x)).shape == (1, 256, 64 // patch, 64 // patch)
+    # The head's stride-4 logits of a patch-p grid: 4 * 64 / p per side, then resized to the input.
+    assert model.head(model.encode(model.normalize(x))).shape[-1] == 4 * 64 // patch
+    assert model(x).shape == (1, 14, 64, 64)
+
+
 def test_vit_b_encoder_matches_official_sam_names_and_count() -> None:
     model = SamAdapterSeg(img_size=1024, variant="vit_b")
     official = build_sam_vit_b(checkpoint=None).image_encoder
@@ -188,6 +208,13 @@ def test_checkpoint_of_other_width_is_rejected(tmp_path) -> None:
     write_tiny_sam_checkpoint(path, img_size=64)
     with pytest.raises(ValueError, match="shape"):
         tiny_model(checkpoint=str(path), embed_dim=64, num_heads=2)  # same keys, other width
+
+
+def test_checkpoint_of_other_patch_size_is_rejected_by_name(tmp_path) -> None:
+    path = tmp_path / "sam_tiny.pth"
+    write_tiny_sam_checkpoint(path, img_size=64)   # 16x16 patches
+    with pytest.raises(ValueError, match=r"16x16 patches, this encoder 4x4 .*patch_size=16"):
+        tiny_model(checkpoint=str(path), patch_size=4)
 
 
 def test_missing_checkpoint_raises_or_warns_once(tmp_path) -> None:

@@ -82,6 +82,29 @@ def test_backward_reaches_every_parameter():
         assert p.grad.abs().sum() > 0, name
 
 
+def test_bicubic_skip_starts_as_bicubic_and_adds_the_learned_residual():
+    torch.manual_seed(0)
+    model = RRDBNet(num_block=2, num_feat=16, growth=8, scale=4, bicubic_skip=True).eval()
+    x = torch.rand(2, 3, 8, 8)
+    bicubic = F.interpolate(x, scale_factor=4, mode="bicubic", align_corners=False)
+    with torch.no_grad():
+        torch.testing.assert_close(model(x), bicubic, rtol=0, atol=0)   # zero last conv: exactly bicubic
+        for p in model.final[-1].parameters():
+            p.normal_(std=0.1)
+        residual = _reference_forward(model.state_dict(), x, num_block=2, scale=4)
+        torch.testing.assert_close(model(x), residual + bicubic, rtol=1e-5, atol=1e-5)
+    # Same keys as without the skip: the authors' checkpoint layout is unchanged.
+    assert model.state_dict().keys() == RRDBNet(num_block=2, num_feat=16, growth=8, scale=4).state_dict().keys()
+    with pytest.raises(ValueError, match="bicubic_skip needs in_channels == out_channels"):
+        RRDBNet(num_block=1, num_feat=8, growth=4, out_channels=1, bicubic_skip=True)
+
+
+def test_bicubic_skip_trains_from_its_zero_last_conv():
+    model = RRDBNet(num_block=1, num_feat=8, growth=4, scale=2, bicubic_skip=True)
+    model(torch.rand(1, 3, 8, 8)).sub(0.5).square().mean().backward()
+    assert model.final[-1].weight.grad.abs().sum() > 0   # the residual branch gets a gradient at once
+
+
 @pytest.mark.parametrize("scale", [0, 3, 6, -2, 2.0, True])
 def test_bad_scale_raises(scale):
     with pytest.raises(ValueError, match="power of two"):

@@ -73,9 +73,14 @@ def test_paper_scale_sets_every_value_of_the_paper():
     assert (sam["variant"], sam["img_size"], sam["embed_dim"]) == ("vit_b", 384, None)
 
 
-def test_quick_and_paper_differ_only_in_sizes_and_lengths():
-    quick = OmegaConf.to_container(compose(["+pipeline=ours", "+seg=deeplab"]), resolve=True)
-    paper = OmegaConf.to_container(compose(["+pipeline=ours", "+seg=deeplab", "scale=paper"]), resolve=True)
+def test_quick_and_paper_differ_in_sizes_lengths_and_the_documented_recipe_only():
+    """Besides sizes and lengths, the quick recipe departs from the paper in the keys docs/FIDELITY.md lists."""
+    quick = OmegaConf.to_container(compose(["+pipeline=ours", "+seg=sam"]), resolve=True)
+    paper = OmegaConf.to_container(compose(["+pipeline=ours", "+seg=sam", "scale=paper"]), resolve=True)
+    recipe = {"optim.lr": (1e-3, 1e-4), "sr.bicubic_skip": (True, False), "seg.patch_size": (8, 16)}
+    for dotted, (at_quick, at_paper) in recipe.items():
+        root, leaf = dotted.split(".")
+        assert (quick[root].pop(leaf), paper[root].pop(leaf)) == (at_quick, at_paper), dotted
     for key in ("pipeline", "optim", "degrade", "num_classes", "count_background", "disc"):
         if key == "pipeline":
             quick[key].pop("max_epochs"), paper[key].pop("max_epochs")

@@ -25,7 +25,9 @@ class _Batches(torch.utils.data.Dataset):
 
 
 def test_the_generator_step_leaves_the_discriminator_out_of_its_graph(tiny_cfg, tmp_path):
-    cfg, _ = tiny_cfg("fjl", "deeplab", tmp_path, "pipeline.sr_from=init", "pipeline.seg_from=init")
+    # No bicubic skip: its zero-initialised last conv would pass no gradient to the first conv at step one.
+    cfg, _ = tiny_cfg("fjl", "deeplab", tmp_path, "pipeline.sr_from=init", "pipeline.seg_from=init",
+                      "scale.sr_bicubic_skip=false")
     module = build_module(cfg, stages={})
     computed = {name: 0 for name, p in module.disc.named_parameters()}
     for name, p in module.disc.named_parameters():

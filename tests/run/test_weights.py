@@ -185,7 +185,8 @@ def test_sam_checkpoint_for_1024_is_resized_on_load(env, over):
     assert len(need) == 1 and need[0].key is None and not need[0].missing
 
     sizes = [f"scale.vit.embed_dim={dim}", f"scale.vit.num_heads={heads}", "scale.vit.depth=2",
-             "scale.vit.global_attn_indexes=[1]", "scale.vit.window_size=4", "scale.vit.pretrained=sam_vit_b"]
+             "scale.vit.global_attn_indexes=[1]", "scale.vit.window_size=4", "scale.vit.pretrained=sam_vit_b",
+             "scale.vit.patch_size=16"]   # SAM's patches (the quick ViT's are 8 px)
     cfg = compose(["+pipeline=fjl", "+seg=sam", *over(env, *sizes)])
     assert cfg.seg.checkpoint == str(file) and cfg.seg.img_size == 32
     seg = build(cfg.seg)

@@ -195,6 +195,9 @@ class SamAdapterSeg(nn.Module):
         head_channels: width of the conv head's last upsampling stage (the first has twice this).
         head: ``conv`` (ulrzoo's light head) or ``sam_decoder`` (SAM's mask decoder, loaded from ``checkpoint``).
         adapter_init: ``zero`` (the adapted encoder starts as SAM) or ``official`` (Medical SAM Adapter).
+        train_encoder: also train the original encoder's weights. False (the paper's adapter protocol): only
+            the adapters and the head train, on a frozen pretrained SAM. True is for a randomly initialised
+            encoder (no checkpoint), whose frozen features would be noise.
     """
 
     def __init__(
@@ -215,6 +218,7 @@ class SamAdapterSeg(nn.Module):
         head_channels: int = 64,
         head: str = "conv",
         adapter_init: str = "zero",
+        train_encoder: bool = False,
     ) -> None:
         super().__init__()
         if variant not in SAM_VARIANTS:
@@ -244,6 +248,7 @@ class SamAdapterSeg(nn.Module):
         self.patch_size = patch_size
         self.global_attn_indexes = global_attn_indexes
         self.head_kind = head
+        self.train_encoder = bool(train_encoder)
 
         # Same settings as segment_anything's _build_sam, but for img_size.
         self.encoder = ImageEncoderViT(
@@ -285,14 +290,14 @@ class SamAdapterSeg(nn.Module):
         return ".space_adapter." in name or ".mlp_adapter." in name
 
     def _freeze_encoder(self) -> None:
-        """Freeze the original encoder; adapters and head stay trainable."""
+        """Freeze the original encoder (unless ``train_encoder``); adapters and head stay trainable."""
         for name, param in self.encoder.named_parameters():
-            param.requires_grad = self._is_adapter_name("." + name)
+            param.requires_grad = self.train_encoder or self._is_adapter_name("." + name)
         for param in self.head.parameters():
             param.requires_grad = True
 
     def trainable_parameter_names(self) -> list[str]:
-        """Names of the parameters that train (adapters and head)."""
+        """Names of the parameters that train (adapters and head; with ``train_encoder`` every one)."""
         return [name for name, param in self.named_parameters() if param.requires_grad]
 
     # ------------------------------------------------------------------ checkpoint
@@ -329,6 +334,12 @@ class SamAdapterSeg(nn.Module):
                     value = resize_pos_embed(value, tuple(want.shape[1:3]))
                 elif key.endswith(("attn.rel_pos_h", "attn.rel_pos_w")) and value.ndim == 2 and value.shape[1] == want.shape[1]:
                     value = resize_rel_pos(value, want.shape[0])
+                elif key == "patch_embed.proj.weight" and value.shape[:2] == want.shape[:2]:
+                    raise ValueError(
+                        f"{owner}: SAM checkpoint '{path}' has {value.shape[-1]}x{value.shape[-1]} patches, this "
+                        f"encoder {self.patch_size}x{self.patch_size} (seg.patch_size, from scale.vit.patch_size); "
+                        f"build it with patch_size={value.shape[-1]} to load the checkpoint."
+                    )
                 else:
                     raise ValueError(
                         f"{owner}: checkpoint tensor '{prefix}{key}' has shape {tuple(value.shape)}, the encoder "

@@ -79,6 +79,9 @@ class RRDBNet(nn.Module):
             upsampling + 3x3 conv + LeakyReLU(0.2) (keys `upsample.{3s+1}`).
         in_channels, out_channels: image channels.
         res_scale: residual scaling of dense blocks and RRDBs (0.2).
+        bicubic_skip: add the input's bicubic upsampling to the output, with the last conv zero-initialised,
+            so an untrained generator is bicubic and training learns the residual (not in ESRGAN or the paper:
+            the quick scale's few SR epochs cannot learn the identity from scratch; their SR was a dark blur).
     """
 
     def __init__(
@@ -90,6 +93,7 @@ class RRDBNet(nn.Module):
         in_channels: int = 3,
         out_channels: int = 3,
         res_scale: float = 0.2,
+        bicubic_skip: bool = False,
     ) -> None:
         super().__init__()
         if isinstance(scale, bool) or not isinstance(scale, int) or scale < 1 or scale & (scale - 1):
@@ -100,6 +104,9 @@ class RRDBNet(nn.Module):
                 raise ValueError(f"RRDBNet: {name} must be >= 1, got {value}")
         self.scale = scale
         self.in_channels = in_channels
+        if bicubic_skip and in_channels != out_channels:
+            raise ValueError(f"RRDBNet: bicubic_skip needs in_channels == out_channels, got {in_channels} and {out_channels}")
+        self.bicubic_skip = bool(bicubic_skip)
 
         self.pre_block = nn.Conv2d(in_channels, num_feat, 3, 1, 1)
         self.res_blocks = nn.Sequential(*[_RRDB(num_feat, growth, res_scale) for _ in range(num_block)])
@@ -117,6 +124,9 @@ class RRDBNet(nn.Module):
             nn.LeakyReLU(_LEAKY_SLOPE),
             nn.Conv2d(num_feat, out_channels, 3, 1, 1),
         )
+        if self.bicubic_skip:
+            nn.init.zeros_(self.final[-1].weight)
+            nn.init.zeros_(self.final[-1].bias)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if x.ndim != 4 or x.shape[1] != self.in_channels:
@@ -125,7 +135,10 @@ class RRDBNet(nn.Module):
             )
         head = self.pre_block(x)
         body = self.conv(self.res_blocks(head))
-        return self.final(self.upsample(head + body))
+        out = self.final(self.upsample(head + body))
+        if self.bicubic_skip:
+            out = out + F.interpolate(x, scale_factor=self.scale, mode="bicubic", align_corners=False)
+        return out
 
 
 class BicubicUpsampler(nn.Module):
