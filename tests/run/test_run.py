@@ -154,10 +154,10 @@ def test_ddp_on_two_cpu_processes(tmp_path, tiny):
 
 @pytest.mark.slow
 def test_main_command_at_the_default_quick_scale(tmp_path):
-    """The README's main command as a newcomer runs it (about 8 minutes on 2 cores): `pytest -m slow`. Under the
-    quick recipe it learns the big furniture classes too (bed .27, chair .18, sofa .13, table .11 IoU measured
-    on 2026-12-18); the recipe before it had each <= .002, so > .05 tells the recipe works, with room for the
-    differences between CPUs."""
+    """The README's main command as a newcomer runs it (about 4 minutes on 2 cores): `pytest -m slow`. Under the
+    quick recipe it learns the big furniture too. Over seeds 0-2 (2026-12-18) the lowest IoUs were bed .23,
+    chair .16, sofa .07 and table .05; the recipe before it had each <= .002. Another CPU's rounding moves the
+    training like another seed does, so the bars sit below those minima."""
     proc = _cli(["+pipeline=fjl", "+seg=sam", f"paths.cache_dir={tmp_path}/cache", f"paths.output_dir={tmp_path}/out"],
                 tmp_path / "log.txt")
     proc.wait(timeout=900)
@@ -166,7 +166,8 @@ def test_main_command_at_the_default_quick_scale(tmp_path):
     results = json.loads(Path(out.strip().splitlines()[-1].removeprefix("results: ")).read_text())
     assert results["test"]["images"] == 67 and results["test"]["mIoU"] > results["prior"]["mIoU"]
     iou = dict(zip(results["test"]["class_names"], results["test"]["per_class_iou"]))
-    assert {name: iou[name] for name in ("bed", "chair", "sofa", "table") if iou[name] <= 0.05} == {}
+    bars = {"bed": 0.10, "chair": 0.10, "sofa": 0.02, "table": 0.02}
+    assert {name: iou[name] for name, bar in bars.items() if iou[name] <= bar} == {}
 
 
 def test_a_stage_run_by_name_goes_through_the_stage_cache(tmp_path, capsys, tiny_cfg):
