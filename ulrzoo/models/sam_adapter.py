@@ -11,7 +11,7 @@ Only the adapters and the head train; the original encoder weights stay frozen. 
 init) the adapters' last layers start at zero, so at initialisation the adapted encoder computes
 exactly the pretrained one; ``adapter_init="official"`` is Medical SAM Adapter's start.
 
-Two heads (``head``), both from the 256-channel neck output at stride 16 to logits at stride 4,
+Two heads (``head``), both from the 256-channel neck output at stride patch_size (SAM: 16) to logits at a 4x finer stride,
 resized bilinearly to the input size:
 * ``conv``: ulrzoo's light head, two (ConvTranspose x2, LayerNorm2d, GELU) stages and a 1x1 conv,
   randomly initialised;
@@ -130,7 +130,7 @@ class AdaptedBlock(nn.Module):
 
 
 class SemanticHead(nn.Module):
-    """Neck features (B, C, h, w) at stride 16 -> class logits (B, K, 4h, 4w) at stride 4."""
+    """Neck features (B, C, h, w) at stride patch_size -> class logits (B, K, 4h, 4w) at stride patch_size / 4."""
 
     def __init__(self, in_channels: int, num_classes: int, channels: int = 64) -> None:
         super().__init__()
@@ -196,8 +196,8 @@ class SamAdapterSeg(nn.Module):
         head: ``conv`` (ulrzoo's light head) or ``sam_decoder`` (SAM's mask decoder, loaded from ``checkpoint``).
         adapter_init: ``zero`` (the adapted encoder starts as SAM) or ``official`` (Medical SAM Adapter).
         train_encoder: also train the original encoder's weights. False (the paper's adapter protocol): only
-            the adapters and the head train, on a frozen pretrained SAM. True is for a randomly initialised
-            encoder (no checkpoint), whose frozen features would be noise.
+            the adapters and the head train, on a frozen pretrained SAM. True trains every weight (meant for
+            a randomly initialised encoder; at the quick scale it made no measurable difference).
     """
 
     def __init__(
@@ -369,11 +369,11 @@ class SamAdapterSeg(nn.Module):
         return (x - self.pixel_mean) / self.pixel_std
 
     def encode(self, x: torch.Tensor) -> torch.Tensor:
-        """SAM-normalized (B, 3, img_size, img_size) -> neck features (B, 256, img_size/16, img_size/16)."""
+        """SAM-normalized (B, 3, img_size, img_size) -> neck features (B, 256, img_size/p, img_size/p), p = patch_size."""
         return self.encoder(x)
 
     def features(self, x: torch.Tensor) -> torch.Tensor:
-        """RGB [0, 1] -> the adapted encoder's neck features (B, 256, img_size/16, img_size/16) (``afe=hr_seg``)."""
+        """RGB [0, 1] -> the adapted encoder's neck features (B, 256, img_size/p, img_size/p) (``afe=hr_seg``)."""
         if tuple(x.shape[-2:]) != (self.img_size, self.img_size):
             x = F.interpolate(x, size=(self.img_size, self.img_size), mode="bilinear", align_corners=False)
         return self.encode(self.normalize(x))
