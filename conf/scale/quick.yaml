@@ -7,10 +7,9 @@ native_sr_out: 32   # sr=rrdb_native: the generator's output from the 16x16 fram
                     # at this size, its logits upsampled to hr. lr_size * 2^k, at most hr
 batch_size: 8
 # The quick recipe departs from the paper's optimiser settings (paper.yaml keeps them exact) because a few CPU
-# minutes of training from random weights are not the paper's 100 epochs from pretrained ones. With lr 1e-4,
-# epochs {hr_seg: 10, sr_pretrain: 3, joint: 6}, 16x16 ViT patches and a plain RRDB, the main command learned
-# only floor, wall and ceiling (bed, chair, sofa, table IoU <= .002). In 0.74x the time this recipe gives each
-# of them >= .10 at seed 0; sofa and table vary by +-.03 between seeds (docs/FIDELITY.md, "The quick recipe"):
+# minutes of training from random weights are not the paper's 100 epochs from pretrained ones: with the paper's
+# lr, 16x16 ViT patches and a plain RRDB the main command learned only floor, wall and ceiling. What each key
+# below bought, and the seed spread: docs/FIDELITY.md, "The quick recipe".
 lr: 1.0e-3          # optim.lr: from random init, 1e-4 barely moves in 400 steps
 epochs: {hr_seg: 40, sr_pretrain: 1, joint: 2}   # most of the budget to the cheap HR segmenter the runs start from
 limit_train_batches: 40     # batches per epoch (null = the whole train split)
