@@ -1,9 +1,9 @@
 """The config tree (`conf/`), its resolvers, and composing a config outside the CLI.
 
 Resolvers: ``ulrzoo_div`` (integer division that must be exact), ``ulrzoo_tag`` (the run-folder suffix),
-``ulrzoo_if``, ``ulrzoo_weight`` (a pretrained file's local path, see ulrzoo.weights) and
-``ulrzoo_weight_key``. The run-folder name (``hydra.run.dir``) is built by ``ulrzoo_tag`` from the task
-overrides, keeping the ones ``ulrzoo.identity.in_folder_name`` keeps.
+``ulrzoo_if``, ``ulrzoo_for_seg`` (a value that may differ per backbone), ``ulrzoo_weight`` (a pretrained
+file's local path, see ulrzoo.weights) and ``ulrzoo_weight_key``. The run-folder name (``hydra.run.dir``) is
+built by ``ulrzoo_tag`` from the task overrides, keeping the ones ``ulrzoo.identity.in_folder_name`` keeps.
 
 ``compose`` turns Hydra's composition errors (an unknown group option, a key that is not in the config, an
 override that does not parse) into one ConfigError naming the override and what is allowed.
@@ -55,6 +55,19 @@ def _if(condition, then, otherwise):
     return then if condition in (True, "true", "True", 1) else otherwise
 
 
+def _for_seg(value, seg_name):
+    """`${ulrzoo_for_seg:VALUE,SEG}`: VALUE itself, or, when VALUE is a per-backbone mapping such as
+    `{default: 40, sam: 80}`, its entry for the backbone SEG (`default` for one it does not name)."""
+    if not isinstance(value, DictConfig):
+        return value
+    if seg_name in value:
+        return value[seg_name]
+    if "default" in value:
+        return value["default"]
+    raise ConfigError(f"the per-backbone value {OmegaConf.to_container(value)} has no entry for seg={seg_name} "
+                      f"and no `default`: add `{seg_name}: ...` or `default: ...` to it")
+
+
 def _weight(key, *, _root_):
     """`${ulrzoo_weight:KEY}`: the local path of a pretrained file (see ulrzoo.weights)."""
     return resolve_weight_path(key, _root_)
@@ -70,7 +83,8 @@ def register_resolver(name: str, fn) -> None:
         OmegaConf.register_new_resolver(name, fn)
 
 
-for _name, _fn in (("ulrzoo_div", _div), ("ulrzoo_tag", _tag), ("ulrzoo_if", _if), ("ulrzoo_weight", _weight),
+for _name, _fn in (("ulrzoo_div", _div), ("ulrzoo_tag", _tag), ("ulrzoo_if", _if), ("ulrzoo_for_seg", _for_seg),
+                   ("ulrzoo_weight", _weight),
                    ("ulrzoo_weight_key", _weight_key)):
     register_resolver(_name, _fn)
 

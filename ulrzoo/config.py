@@ -78,6 +78,13 @@ DEVICES = Rule(lambda v: (_is_int(v) and (v >= 1 or v == -1)) or v == "auto"
                or (isinstance(v, ListConfig | list) and len(v) > 0 and all(_is_int(i) and i >= 0 for i in v)),
                "an integer >= 1, -1 or auto (every device), or device ids such as [0, 1] or \"0,1\"")
 
+# An epoch count (scale.epochs.*): one for every backbone, or per backbone with a `default` for the others
+# (`{default: 40, sam: 80}`, read by the ulrzoo_for_seg resolver).
+EPOCHS = Rule(lambda v: (_is_int(v) and v >= 0) or (
+    isinstance(v, DictConfig) and "default" in v and set(v) <= {"default", *choices("seg")}
+    and all(_is_int(n) and n >= 0 for n in v.values())),
+    "an integer >= 0, or a mapping such as {default: 40, sam: 80} (a backbone name or default -> an integer >= 0)")
+
 # The one table of value checks. A key absent from the config (disc=null, an optimiser without betas) is
 # skipped; `x.*` checks every entry of the mapping or list x; a key whose value is an interpolation is checked
 # where it points (scale.batch_size, not data.batch_size), so one bad value gives one line.
@@ -92,7 +99,7 @@ VALUE_RULES: tuple[tuple[str, Rule], ...] = (
     ("grid_rows", integer(0)),
     ("scale.hr", integer(1)), ("scale.sr_in", integer(1)), ("scale.native_sr_out", integer(1)),
     ("scale.batch_size", integer(1)),
-    ("scale.epochs.*", integer(0)),
+    ("scale.epochs.*", EPOCHS),
     ("scale.limit_train_batches", BATCHES), ("scale.limit_val_batches", BATCHES),
     ("scale.rrdb.*", integer(1)),
     ("scale.resnet_depth", Rule(lambda v: v in (18, 34, 50, 101, 152) and _is_int(v), "one of 18, 34, 50, 101, 152")),
@@ -213,10 +220,18 @@ def _constructor_args(cfg: DictConfig, key: str) -> tuple[bool, list[str]]:
                    if p.kind not in (inspect.Parameter.VAR_KEYWORD, inspect.Parameter.VAR_POSITIONAL)]
 
 
+def _backbone_entry(cfg: DictConfig, key: str) -> bool:
+    """Whether `key` adds a backbone's entry to a per-backbone value (`+scale.epochs.hr_seg.deeplab=60` beside
+    its `default`), which the ulrzoo_for_seg resolver reads."""
+    parent, _, leaf = key.rpartition(".")
+    node = OmegaConf.select(cfg, parent, default=None) if parent else None
+    return isinstance(node, DictConfig) and "default" in node and leaf in choices("seg")
+
+
 def check_overrides(cfg: DictConfig, overrides=()) -> None:
     """An appended key (`+key=value`, `++key=value` of a new key) must be a config group choice (`+pipeline=`,
-    `+seg=`, `+sweep=`) or an argument of the class its node builds: anything else is read by nothing, yet
-    makes a separate run folder. One ConfigError lists them with the nearest valid keys."""
+    `+seg=`, `+sweep=`), an argument of the class its node builds or a backbone's entry of a per-backbone value:
+    anything else is read by nothing, yet makes a separate run folder. One ConfigError lists them with the nearest valid keys."""
     appended = [str(o) for o in overrides if str(o).startswith("+") and "=" in str(o)
                 and not is_group(str(o).split("=", 1)[0])]
     if not appended:
@@ -232,6 +247,8 @@ def check_overrides(cfg: DictConfig, overrides=()) -> None:
     for override, key in zip(appended, added):
         if base_keys is not None and override.startswith("++") and key in base_keys:
             continue  # an ordinary override of an existing key
+        if _backbone_entry(cfg, key):
+            continue
         takes, arguments = _constructor_args(cfg, key)
         if takes:
             continue

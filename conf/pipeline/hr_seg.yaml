@@ -12,7 +12,7 @@ pipeline:
   train: [seg]
   alpha: 1.0                # L = (1-a) * SR terms + a * CE
   weights: {}
-  max_epochs: ${scale.epochs.hr_seg}
+  max_epochs: ${ulrzoo_for_seg:${scale.epochs.hr_seg},${seg.name}}   # an integer, or {default: N, <seg>: M}
   monitor: val/mIoU
   key_ignore: [data.degradation]   # the HR segmenter never sees the LR image
   key_parts: [pipeline, data, seg, optim, seed, num_classes, ignore_index, count_background, scale.batch_size, scale.limit_train_batches, trainer.precision]

@@ -11,7 +11,9 @@ batch_size: 8
 # lr, 16x16 ViT patches and a plain RRDB the main command learned only floor, wall and ceiling. What each key
 # below bought, and the seed spread: docs/FIDELITY.md, "The quick recipe".
 lr: 1.0e-3          # optim.lr: from random init, 1e-4 barely moves in 400 steps
-epochs: {hr_seg: 40, sr_pretrain: 1, joint: 2}   # most of the budget to the cheap HR segmenter the runs start from
+# Most of the budget goes to the cheap HR segmenter the runs start from. The adapter ViT from random init needs
+# twice the CNNs' epochs to see furniture; scale.epochs.hr_seg=N sets N for every backbone.
+epochs: {hr_seg: {default: 40, sam: 80}, sr_pretrain: 1, joint: 2}
 limit_train_batches: 40     # batches per epoch (null = the whole train split)
 limit_val_batches: null
 rrdb: {num_block: 2, num_feat: 32, growth: 16}

@@ -8,9 +8,9 @@ import sys
 import pytest
 from omegaconf import OmegaConf
 
-from ulrzoo.compose import choices
+from ulrzoo.compose import _for_seg, choices
 from ulrzoo.config import ConfigError, compose, validate
-from ulrzoo.plan import PIPELINES
+from ulrzoo.plan import PIPELINES, stage_overrides
 from ulrzoo.run import build
 
 SEGS = tuple(choices("seg"))  # every backbone in conf/seg/
@@ -86,6 +86,27 @@ def test_quick_and_paper_differ_in_sizes_lengths_and_the_documented_recipe_only(
             quick[key].pop("max_epochs"), paper[key].pop("max_epochs")
         assert quick[key] == paper[key], key
     assert quick["sr"]["_target_"] == paper["sr"]["_target_"] and quick["seg"]["_target_"] == paper["seg"]["_target_"]
+
+
+def test_hr_seg_epochs_may_differ_per_backbone():
+    """Quick: the adapter ViT's HR stage trains 80 epochs, the CNNs' 40 (docs/FIDELITY.md); an integer override sets
+    every backbone, an entry one backbone; the paper trains 100 for all."""
+    def epochs(*overrides):
+        return compose(["+pipeline=hr_seg", *overrides]).pipeline.max_epochs
+    assert {seg: epochs(f"+seg={seg}") for seg in SEGS} == {"deeplab": 40, "dformer": 40, "sam": 80}
+    assert {epochs(f"+seg={seg}", "scale.epochs.hr_seg=3") for seg in SEGS} == {3}
+    one = "+scale.epochs.hr_seg.deeplab=7"
+    assert (epochs("+seg=deeplab", one), epochs("+seg=dformer", one)) == (7, 40)
+    assert {epochs(f"+seg={seg}", "scale=paper") for seg in SEGS} == {100}
+    # the stage a run needs is composed from the run's overrides, so it gets its backbone's count
+    assert compose(stage_overrides(["+pipeline=fjl", "+seg=sam"], "hr_seg")).pipeline.max_epochs == 80
+
+
+def test_a_per_backbone_value_without_default_names_the_backbone():
+    with pytest.raises(ConfigError, match=r"no entry for seg=sam and no `default`"):
+        _for_seg(OmegaConf.create({"deeplab": 4}), "sam")
+    assert (_for_seg(OmegaConf.create({"default": 4, "sam": 9}), "sam"),
+            _for_seg(OmegaConf.create({"default": 4, "sam": 9}), "dformer"), _for_seg(5, "sam")) == (9, 4, 5)
 
 
 @pytest.mark.parametrize("overrides, keys", [

@@ -86,6 +86,7 @@ BASE = ["+pipeline=fjl", "+seg=deeplab"]
 @pytest.mark.parametrize("override, message", [
     ("scale.epochs.joint=-1", "scale.epochs.joint=-1: must be an integer >= 0"),
     ("scale.epochs.hr_seg=2.5", "scale.epochs.hr_seg=2.5: must be an integer >= 0"),
+    ("scale.epochs.hr_seg.sam=-1", "scale.epochs.hr_seg={'default': 40, 'sam': -1}: must be an integer >= 0, or a mapping"),
     ("scale.limit_train_batches=0", "scale.limit_train_batches=0: must be null (every batch), an integer >= 1"),
     ("scale.limit_val_batches=1.5", "scale.limit_val_batches=1.5: must be null"),
     ("degrade.lr_size=abc", "degrade.lr_size=abc: must be an integer >= 1, got a string"),
@@ -158,9 +159,10 @@ def test_every_numeric_or_boolean_setting_has_a_rule(overrides):
             if OmegaConf.is_interpolation(node, key) or OmegaConf.is_missing(node, key):
                 continue
             value = node[key]
-            if isinstance(value, DictConfig):
+            if isinstance(value, DictConfig):   # a rule of the mapping itself covers its entries (scale.epochs.hr_seg)
                 walk(value, path + ".")
             elif isinstance(value, bool | int | float) and path not in covered \
+                    and not any(path.startswith(f"{c}.") for c in covered) \
                     and not any(path.endswith(w) or path.startswith(w) for w in NOT_USER_SETTINGS):
                 missing.append(path)
 
