@@ -78,9 +78,9 @@ DEVICES = Rule(lambda v: (_is_int(v) and (v >= 1 or v == -1)) or v == "auto"
                or (isinstance(v, ListConfig | list) and len(v) > 0 and all(_is_int(i) and i >= 0 for i in v)),
                "an integer >= 1, -1 or auto (every device), or device ids such as [0, 1] or \"0,1\"")
 
-# An epoch count (scale.epochs.*): one for every backbone, or per backbone with a `default` for the others
-# (`{default: 40, sam: 80}`, read by the ulrzoo_for_seg resolver).
-EPOCHS = Rule(lambda v: (_is_int(v) and v >= 0) or (
+# The HR stage's epochs: one count for every backbone, or per backbone with a `default` for the others
+# (`{default: 40, sam: 80}`, read by conf/pipeline/hr_seg.yaml through the ulrzoo_for_seg resolver).
+HR_SEG_EPOCHS = Rule(lambda v: (_is_int(v) and v >= 0) or (
     isinstance(v, DictConfig) and "default" in v and set(v) <= {"default", *choices("seg")}
     and all(_is_int(n) and n >= 0 for n in v.values())),
     "an integer >= 0, or a mapping such as {default: 40, sam: 80} (a backbone name or default -> an integer >= 0)")
@@ -99,7 +99,7 @@ VALUE_RULES: tuple[tuple[str, Rule], ...] = (
     ("grid_rows", integer(0)),
     ("scale.hr", integer(1)), ("scale.sr_in", integer(1)), ("scale.native_sr_out", integer(1)),
     ("scale.batch_size", integer(1)),
-    ("scale.epochs.*", EPOCHS),
+    ("scale.epochs.hr_seg", HR_SEG_EPOCHS), ("scale.epochs.sr_pretrain", integer(0)), ("scale.epochs.joint", integer(0)),
     ("scale.limit_train_batches", BATCHES), ("scale.limit_val_batches", BATCHES),
     ("scale.rrdb.*", integer(1)),
     ("scale.resnet_depth", Rule(lambda v: v in (18, 34, 50, 101, 152) and _is_int(v), "one of 18, 34, 50, 101, 152")),
@@ -180,7 +180,7 @@ def check_values(cfg: DictConfig) -> None:
                 continue  # checked at its source
             value = holder[leaf]
             if not rule.test(value):
-                got = "" if _is_number(value) or value is None else f", got {_kind(value)}"
+                got = "" if _is_number(value) or value is None or _kind(value) in rule.allowed else f", got {_kind(value)}"
                 bad.append(f"{key}={_shown(value)}: must be {rule.allowed}{got}")
     if len(bad) == 1:
         raise ConfigError(bad[0])

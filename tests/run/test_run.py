@@ -154,10 +154,11 @@ def test_ddp_on_two_cpu_processes(tmp_path, tiny):
 
 @pytest.mark.slow
 def test_main_command_at_the_default_quick_scale(tmp_path):
-    """The README's main command as a newcomer runs it (about 4 minutes on 2 cores): `pytest -m slow`. Under the
-    quick recipe it learns the big furniture too. Over seeds 0-2 (2026-12-18) the lowest IoUs were bed .23,
-    chair .16, sofa .07 and table .05; the recipe before it had each <= .002. Another CPU's rounding moves the
-    training like another seed does, so the bars sit below those minima."""
+    """The README's main command as a newcomer runs it (about 5.5 minutes on 2 cores): `pytest -m slow`. Under
+    the quick recipe it learns the big furniture too: over seeds 0-2 (2026-12-18) each of bed, chair, sofa and
+    table scored .10 or more (the lowest: sofa .100 at seed 1; at seed 0, the default, .137 or more); the recipe
+    before it had each <= .002. Another CPU's rounding moves the training like another seed does, so the bars
+    sit below those minima."""
     proc = _cli(["+pipeline=fjl", "+seg=sam", f"paths.cache_dir={tmp_path}/cache", f"paths.output_dir={tmp_path}/out"],
                 tmp_path / "log.txt")
     proc.wait(timeout=900)
@@ -166,7 +167,7 @@ def test_main_command_at_the_default_quick_scale(tmp_path):
     results = json.loads(Path(out.strip().splitlines()[-1].removeprefix("results: ")).read_text())
     assert results["test"]["images"] == 67 and results["test"]["mIoU"] > results["prior"]["mIoU"]
     iou = dict(zip(results["test"]["class_names"], results["test"]["per_class_iou"]))
-    bars = {"bed": 0.10, "chair": 0.10, "sofa": 0.02, "table": 0.02}
+    bars = {"bed": 0.07, "chair": 0.07, "sofa": 0.07, "table": 0.07}
     assert {name: iou[name] for name, bar in bars.items() if iou[name] <= bar} == {}
 
 
