@@ -12,7 +12,7 @@ batch_size: 8
 # below bought, and the seed spread: docs/FIDELITY.md, "The quick recipe".
 lr: 1.0e-3          # optim.lr: from random init, 1e-4 barely moves in 400 steps
 # Most of the budget goes to the cheap HR segmenter the runs start from. The adapter ViT from random init needs
-# twice the CNNs' epochs to see furniture; scale.epochs.hr_seg=N sets N for every backbone.
+# twice the CNNs' epochs before sofa and table reach .10 IoU at every seed; scale.epochs.hr_seg=N sets N for all.
 epochs: {hr_seg: {default: 40, sam: 80}, sr_pretrain: 1, joint: 2}
 limit_train_batches: 40     # batches per epoch (null = the whole train split)
 limit_val_batches: null
