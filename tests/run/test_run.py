@@ -156,7 +156,7 @@ def test_ddp_on_two_cpu_processes(tmp_path, tiny):
 def test_main_command_at_the_default_quick_scale(tmp_path):
     """The README's main command as a newcomer runs it (about 5.5 minutes on 2 cores): `pytest -m slow`. Under
     the quick recipe it learns the big furniture too: over seeds 0-2 (2026-12-18) each of bed, chair, sofa and
-    table scored .10 or more (the lowest: sofa .100 at seed 1; at seed 0, the default, .137 or more); the recipe
+    table scored .10 or more (the lowest: table .100 at seed 1; at seed 0, the default, .137 or more); the recipe
     before it had each <= .002. Another CPU's rounding moves the training like another seed does, so the bars
     sit below those minima."""
     proc = _cli(["+pipeline=fjl", "+seg=sam", f"paths.cache_dir={tmp_path}/cache", f"paths.output_dir={tmp_path}/out"],
