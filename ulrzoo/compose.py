@@ -55,6 +55,11 @@ def _if(condition, then, otherwise):
     return then if condition in (True, "true", "True", 1) else otherwise
 
 
+def is_per_backbone(value) -> bool:
+    """A per-backbone value: a mapping from backbone names (conf/seg/) and `default` to values."""
+    return isinstance(value, DictConfig) and "default" in value and set(value) <= {"default", *choices("seg")}
+
+
 def _for_seg(value, seg_name):
     """`${ulrzoo_for_seg:VALUE,SEG}`: VALUE itself, or, when VALUE is a per-backbone mapping such as
     `{default: 40, sam: 80}`, its entry for the backbone SEG (`default` for one it does not name)."""
@@ -84,8 +89,7 @@ def register_resolver(name: str, fn) -> None:
 
 
 for _name, _fn in (("ulrzoo_div", _div), ("ulrzoo_tag", _tag), ("ulrzoo_if", _if), ("ulrzoo_for_seg", _for_seg),
-                   ("ulrzoo_weight", _weight),
-                   ("ulrzoo_weight_key", _weight_key)):
+                   ("ulrzoo_weight", _weight), ("ulrzoo_weight_key", _weight_key)):
     register_resolver(_name, _fn)
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
-from ulrzoo.compose import CONF_DIR, choices, compose, config_keys, is_group, nearest_keys  # noqa: F401  (re-exported)
+from ulrzoo.compose import CONF_DIR, choices, compose, config_keys, is_group, is_per_backbone, nearest_keys  # noqa: F401  (re-exported)
 from ulrzoo.data.classes import CLASS_NAMES
 from ulrzoo.errors import ConfigError, unseen_keys
 from ulrzoo.identity import override_key
@@ -81,8 +81,7 @@ DEVICES = Rule(lambda v: (_is_int(v) and (v >= 1 or v == -1)) or v == "auto"
 # The HR stage's epochs: one count for every backbone, or per backbone with a `default` for the others
 # (`{default: 40, sam: 80}`, read by conf/pipeline/hr_seg.yaml through the ulrzoo_for_seg resolver).
 HR_SEG_EPOCHS = Rule(lambda v: (_is_int(v) and v >= 0) or (
-    isinstance(v, DictConfig) and "default" in v and set(v) <= {"default", *choices("seg")}
-    and all(_is_int(n) and n >= 0 for n in v.values())),
+    is_per_backbone(v) and all(_is_int(n) and n >= 0 for n in v.values())),
     "an integer >= 0, or a mapping such as {default: 40, sam: 80} (a backbone name or default -> an integer >= 0)")
 
 # The one table of value checks. A key absent from the config (disc=null, an optimiser without betas) is
@@ -225,13 +224,14 @@ def _backbone_entry(cfg: DictConfig, key: str) -> bool:
     its `default`), which the ulrzoo_for_seg resolver reads."""
     parent, _, leaf = key.rpartition(".")
     node = OmegaConf.select(cfg, parent, default=None) if parent else None
-    return isinstance(node, DictConfig) and "default" in node and leaf in choices("seg")
+    return is_per_backbone(node) and leaf in choices("seg")
 
 
 def check_overrides(cfg: DictConfig, overrides=()) -> None:
     """An appended key (`+key=value`, `++key=value` of a new key) must be a config group choice (`+pipeline=`,
     `+seg=`, `+sweep=`), an argument of the class its node builds or a backbone's entry of a per-backbone value:
-    anything else is read by nothing, yet makes a separate run folder. One ConfigError lists them with the nearest valid keys."""
+    anything else is read by nothing, yet makes a separate run folder. One ConfigError lists them with the
+    nearest valid keys."""
     appended = [str(o) for o in overrides if str(o).startswith("+") and "=" in str(o)
                 and not is_group(str(o).split("=", 1)[0])]
     if not appended:
