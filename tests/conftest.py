@@ -6,7 +6,7 @@ Fixtures (request them by name; no test imports this file):
 - `tiny_overrides`: tiny(tmp_path) for the test's own tmp_path.
 Both functions are session-scoped fixtures, so module-scoped fixtures (a shared real run built from
 `tmp_path_factory`) can request them too. Constants for parametrize come from the package itself
-(`ulrzoo.plan.PIPELINES`, `ulrzoo.compose.choices("seg")`); import-time helpers live in tests/helpers/.
+(`ulrzoo.config.plan.PIPELINES`, `ulrzoo.config.compose.choices("seg")`); import-time helpers live in tests/helpers/.
 
 Disk: a module's real runs (module-scoped fixtures from `tmp_path_factory`) write checkpoints of tens of MB
 each; they are deleted when the module is done, unless one of its tests failed (pytest keeps a failed
@@ -29,7 +29,7 @@ os.environ.setdefault("WANDB_SILENT", "true")
 if os.environ.get("PYTEST_XDIST_WORKER"):  # the two pytest-xdist workers share the cores: one thread each
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from ulrzoo.config import compose  # noqa: E402  (after the wandb settings above)
+from ulrzoo.config.validation import compose  # noqa: E402  (after the wandb settings above)
 
 
 def _tiny(tmp_path, batch_size: int = 2) -> list[str]:

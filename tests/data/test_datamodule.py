@@ -127,7 +127,7 @@ def test_bad_arguments():
 def test_built_from_the_hydra_data_config():
     from hydra.utils import instantiate
 
-    from ulrzoo.config import compose
+    from ulrzoo.config.validation import compose
 
     root = compose(["+pipeline=pp", "+seg=deeplab", f"scale.hr={HR}", "scale.batch_size=2", "degrade.lr_size=8"])
     root.data.splits = {"train": 2, "val": 1, "test": 1}

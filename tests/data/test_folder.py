@@ -10,7 +10,7 @@ import torch
 from hydra.utils import instantiate
 from PIL import Image
 
-from ulrzoo.config import compose
+from ulrzoo.config.validation import compose
 from ulrzoo.data.degrade import Degradation
 from ulrzoo.data.folder import FolderDataError, FolderScenes, folder_datamodule, pair_files, split_names
 
@@ -250,7 +250,7 @@ def test_native_lr_images_are_refused_with_the_predict_hint(tmp_path):
     with pytest.raises(FolderDataError, match="frame.png") as err:
         FolderScenes(images, labels, HR, DEG)
     assert "native 8x8" in str(err.value) and "labels at HR size" in str(err.value)
-    assert "ulrzoo.predict" in str(err.value)
+    assert "ulrzoo predict" in str(err.value)
 
 
 def test_empty_and_missing_folders(tmp_path):

@@ -10,7 +10,7 @@ import pytest
 import scipy.io
 
 from ulrzoo.data.labels import LabelValueError
-from ulrzoo.data.prepare import PrepareError, prepare
+from ulrzoo.data.preparation import PrepareError, prepare
 from ulrzoo.data.sources import SourceError
 
 from helpers.sunrgbd_sources import CROP, NYU40_TO_13_REF, cached, crop
@@ -116,7 +116,7 @@ def test_random_split_without_split_file_has_the_standard_share(tmp_path):
 def test_missing_40_class_labels_says_what_is_needed(tmp_path):
     mat = tmp_path / "nyu_depth_v2_labeled.mat"
     write_labeled(mat)
-    with pytest.raises(SourceError, match=r"nyu_depth_v2_labeled\.mat.*894.*labels40\.mat.*--labels40"):
+    with pytest.raises(SourceError, match=r"nyu_depth_v2_labeled\.mat.*894.*labels40\.mat.*labels40="):
         prepare("nyuv2", mat, tmp_path / "cache", size=CROP)
 
 

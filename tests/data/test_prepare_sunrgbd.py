@@ -21,7 +21,7 @@ import scipy.io
 from ulrzoo.data import cache as cache_mod
 from ulrzoo.data.cache import CacheError, open_split, read_manifest
 from ulrzoo.data.labels import LabelValueError
-from ulrzoo.data.prepare import PrepareError, prepare
+from ulrzoo.data.preparation import PrepareError, prepare
 from ulrzoo.data.sources import SourceError
 
 from helpers.paths import REPO
@@ -110,7 +110,7 @@ def test_pngset_layout_13_and_37_class_labels(tmp_path, kind, space):
         assert np.array_equal(got[f["name"]]["label"], table[crop(f["label"])])
         assert got[f["name"]]["depth"] is None
     assert manifest["source"]["label_space"] == space and not manifest["has_depth"]
-    with pytest.raises(PrepareError, match="has none; use --split paper"):
+    with pytest.raises(PrepareError, match="has none; use split=paper"):
         prepare("sunrgbd", src, tmp_path / "other", size=CROP, split="official")
 
 
@@ -133,7 +133,7 @@ def test_paper_split_sizes_are_proportional_seeded_and_disjoint(tmp_path):
 
 
 def test_full_size_paper_split_is_9000_668_667():
-    from ulrzoo.data.prepare import assign_splits
+    from ulrzoo.data.preparation import assign_splits
 
     splits, info = assign_splits(10335, "paper", seed=0)
     assert info["sizes"] == {"train": 9000, "val": 668, "test": 667}
@@ -150,17 +150,41 @@ def test_full_size_paper_split_is_9000_668_667():
 def test_cli_writes_refuses_existing_and_forces(tmp_path):
     src, out = tmp_path / "src", tmp_path / "cache"
     write_dformer(src)
-    cmd = [sys.executable, "-m", "ulrzoo.data.prepare", "sunrgbd", "--src", str(src), "--out", str(out),
-           "--size", str(CROP), "--split", "official", "--val-size", "1"]
+    cmd = [sys.executable, "-m", "ulrzoo", "prepare", "sunrgbd", f"src={src}", f"out={out}", f"size={CROP}",
+           "split=official", "val_size=1"]
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, timeout=120)
     assert r.returncode == 0, r.stderr
     assert read_manifest(out)["counts"] == {"train": 3, "val": 1, "test": 2}
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, timeout=120)
-    assert r.returncode == 2 and "--force" in r.stderr
+    assert r.returncode == 2 and "force=true" in r.stderr
     first = read_manifest(out)["created"]
     prepare("sunrgbd", src, out, size=CROP, split="paper", force=True)
     assert read_manifest(out)["split"]["mode"] == "paper" and read_manifest(out)["created"] >= first
     assert not list(tmp_path.glob("cache.*"))   # no partial or old folder left behind
+
+
+def test_cli_takes_the_old_flags_for_one_release_with_a_warning(tmp_path, capsys):
+    from ulrzoo.cli.prepare import main
+
+    src, new, old = tmp_path / "src", tmp_path / "new", tmp_path / "old"
+    write_dformer(src)
+    assert main(["sunrgbd", f"src={src}", f"out={new}", f"size={CROP}", "split=official", "val_size=1", "seed=3",
+                 "depth=false"]) == 0
+    assert main(["dataset=sunrgbd", f"src={src}", f"out={new}", f"size={CROP}", "split=paper", "force=true"]) == 0
+    capsys.readouterr()
+    assert main(["sunrgbd", "--src", str(src), f"--out={old}", "--size", str(CROP), "--split", "official",
+                 "--val-size", "1", "--seed", "3", "--no-depth"]) == 0
+    warned = [line for line in capsys.readouterr().err.splitlines() if line.startswith("warning:")]
+    assert warned == [f"warning: --src is deprecated; use src={src}", f"warning: --out is deprecated; use out={old}",
+                      f"warning: --size is deprecated; use size={CROP}",
+                      "warning: --split is deprecated; use split=official",
+                      "warning: --val-size is deprecated; use val_size=1", "warning: --seed is deprecated; use seed=3",
+                      "warning: --no-depth is deprecated; use depth=false"]
+    assert read_manifest(old)["counts"] == {"train": 3, "val": 1, "test": 2}
+    assert read_manifest(old)["split"]["seed"] == 3 and read_manifest(old)["has_depth"] is False
+    assert main(["sunrgbd", "--src", str(src), "--out", str(old), "--size", str(CROP), "--force"]) == 0
+    assert "warning: --force is deprecated; use force=true" in capsys.readouterr().err
+    assert read_manifest(old)["split"]["mode"] == "paper"
 
 
 def test_out_that_is_not_a_cache_is_never_replaced(tmp_path):

@@ -10,11 +10,11 @@ import pytest
 import torch
 from hydra.utils import instantiate
 
-from ulrzoo.config import compose
+from ulrzoo.config.validation import compose
 from ulrzoo.data.cache import CacheError, open_split
 from ulrzoo.data.degrade import Degradation, quantize16
-from ulrzoo.data.loader_bench import make_fake_cache, measure
-from ulrzoo.data.prepare import prepare
+from ulrzoo.data.loader_speed import make_fake_cache, measure
+from ulrzoo.data.preparation import prepare
 from ulrzoo.data.prepared import PreparedScenes, prepared_datamodule
 
 from helpers.sunrgbd_sources import CROP, write_dformer, write_pngset
@@ -171,7 +171,7 @@ def test_loader_bench_measures_a_fake_cache(fake_cache):
 
 @pytest.mark.slow   # ~60 s on the shared 2-core CPU: trains the hr_seg stage, then tests pp
 def test_a_run_trains_and_tests_on_a_prepared_cache(depth_cache, tmp_path, tiny_cfg):
-    from ulrzoo.run import execute
+    from ulrzoo.train.run import execute
 
     cfg, over = tiny_cfg("pp", "deeplab", tmp_path, "data=sunrgbd", f"data.root={depth_cache}", "data.num_workers=0",
                          "data.splits.val=1", "data.splits.test=1")

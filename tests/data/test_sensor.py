@@ -6,7 +6,7 @@ import pytest
 import torch
 from hydra.utils import instantiate
 
-from ulrzoo.config import ConfigError, compose, validate
+from ulrzoo.config.validation import ConfigError, compose, validate
 from ulrzoo.data.sensor import SensorDegradation
 
 

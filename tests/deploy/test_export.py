@@ -1,4 +1,4 @@
-"""Export and deployment backends (ulrzoo.deploy, python -m ulrzoo.export, predict backend=...).
+"""Export and deployment backends (ulrzoo.deploy, ulrzoo export, predict backend=...).
 
 The references are independent of the code under test: PIL's own resize for the in-graph upsampling, the
 eager ULRModel for every backend's outputs, and the authors' fixture outputs (slow test) for the converted
@@ -17,17 +17,17 @@ import pytest
 import torch
 from PIL import Image
 
-from ulrzoo.checkpoint import load_checkpoint
-from ulrzoo.convert import convert_ulr2ss
+from ulrzoo.core.errors import ConfigError
 from ulrzoo.deploy import parity as parity_module
+from ulrzoo.deploy.export import export
 from ulrzoo.deploy.formats import FORMATS, EagerRunner, FrameInputError, export_file, load_runner
 from ulrzoo.deploy.frame_model import FrameModel, frame_model
 from ulrzoo.deploy.parity import load_split, run_batches
 from ulrzoo.deploy.precision import quantize_int8
-from ulrzoo.errors import ConfigError
-from ulrzoo.export import export
-from ulrzoo.predict import load_predictor
-from ulrzoo.run import execute
+from ulrzoo.inference.checkpoint import load_checkpoint
+from ulrzoo.inference.predict import load_predictor
+from ulrzoo.inference.ulr2ss import convert_ulr2ss
+from ulrzoo.train.run import execute
 
 from helpers.ulr2ss import FIXTURE, needs_fixture, stand_in_weights
 
@@ -122,12 +122,12 @@ def test_export_checks_parity_and_writes_only_when_it_holds(run, tmp_path, monke
 
 def test_export_cli_prints_the_parity(run, tmp_path):
     out = tmp_path / "m.ts"
-    proc = subprocess.run([sys.executable, "-m", "ulrzoo.export", f"ckpt={run}", "format=torchscript", f"out={out}",
+    proc = subprocess.run([sys.executable, "-m", "ulrzoo", "export", f"ckpt={run}", "format=torchscript", f"out={out}",
                            "outputs=labels"], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "labels equal 100.0000%" in proc.stdout and "not exported (labels only)" in proc.stdout
     assert load_runner(out).meta["outputs"] == ["labels"]
-    bad = subprocess.run([sys.executable, "-m", "ulrzoo.export", f"ckpt={run}", "format=onnx", f"out={tmp_path}/m.ts"],
+    bad = subprocess.run([sys.executable, "-m", "ulrzoo", "export", f"ckpt={run}", "format=onnx", f"out={tmp_path}/m.ts"],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "ends in .onnx" in bad.stderr
 

@@ -5,11 +5,12 @@ from __future__ import annotations
 import pytest
 import torch
 
-from ulrzoo.config import ConfigError, compose
-from ulrzoo.io import safe_torch_load
+from ulrzoo.config.plan import Plan
+from ulrzoo.config.validation import ConfigError, compose
+from ulrzoo.core.io import safe_torch_load
+from ulrzoo.inference.parts import instantiate_part as build
 from ulrzoo.models.afe import SegmenterFeatures
-from ulrzoo.plan import Plan
-from ulrzoo.run import build, build_module, execute, resolve_stages
+from ulrzoo.train.run import build_module, execute, resolve_stages
 
 
 @pytest.mark.parametrize("seg", ["deeplab", "sam", "dformer"])

@@ -13,9 +13,11 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ulrzoo.compose import choices
-from ulrzoo.config import compose
-from ulrzoo.run import build, build_module
+from ulrzoo.config.compose import choices
+from ulrzoo.config.validation import compose
+from ulrzoo.inference.parts import instantiate_part as build
+from ulrzoo.models.segmenter import Segmenter
+from ulrzoo.train.run import build_module
 
 from helpers.stages import no_stage
 
@@ -186,6 +188,36 @@ def test_rejects_input_it_cannot_take(seg, shape):
     message = re.escape("(B, 3, H, W)") + ".*" + re.escape(str(shape))
     with pytest.raises(ValueError, match=message):
         model(torch.rand(*shape))
+
+
+# ---------------------------------------------------------------- the Segmenter contract
+@pytest.mark.parametrize("seg", SEGS)
+def test_every_backbone_meets_the_segmenter_contract(quick_models, seg):
+    """forward(x, depth=None), features(x) and rgb_only, as ulrzoo.models.segmenter says, and rgb_only agrees
+    with the backbone's config (validation reads the config, the model reads the attribute)."""
+    model = quick_models[seg].eval()
+    assert isinstance(model, Segmenter)
+    cfg = compose(["+pipeline=fjl", *VARIANTS[seg]])
+    assert model.rgb_only is bool(cfg.seg.rgb_only)
+    x = torch.rand(2, 3, 64, 64)
+    with torch.no_grad():
+        assert torch.equal(model(x), model(x, depth=None))
+        feats = model.features(x)
+    assert feats.ndim == 4 and feats.shape[0] == 2 and feats.shape[2] < 64
+    depth = torch.rand(2, 1, 64, 64)
+    if model.rgb_only:
+        with pytest.raises(ValueError, match="RGB-only"):
+            model(x, depth)
+    else:
+        with torch.no_grad():
+            assert model(x, depth).shape == (2, NUM_CLASSES, 64, 64)
+
+
+def test_a_module_without_the_contract_is_refused_as_a_feature_extractor():
+    from ulrzoo.models.afe import SegmenterFeatures
+
+    with pytest.raises(TypeError, match="not a Segmenter"):
+        SegmenterFeatures(nn.Conv2d(3, 14, 1))
 
 
 # ---------------------------------------------------------------- parameter counts at the paper scale

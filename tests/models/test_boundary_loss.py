@@ -7,10 +7,10 @@ import math
 import pytest
 import torch
 
-from ulrzoo.config import compose, validate
-from ulrzoo.losses import boundary_band, boundary_cross_entropy, combine
-from ulrzoo.plan import Plan
-from ulrzoo.run import build_module
+from ulrzoo.config.plan import Plan
+from ulrzoo.config.validation import compose, validate
+from ulrzoo.train.losses import boundary_band, boundary_cross_entropy, combine
+from ulrzoo.train.run import build_module
 from ulrzoo.zoo.registry import get_entry
 
 from helpers.stages import FRESH_AFE

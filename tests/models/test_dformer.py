@@ -325,7 +325,7 @@ def test_decode_head_batchnorm_eps_is_official(head, count):
 
 
 def test_config_sets_official_bn_eps_and_no_stage_norms():
-    from ulrzoo.config import compose
+    from ulrzoo.config.validation import compose
 
     seg = compose(["+pipeline=fjl", "+seg=dformer", "scale=quick"]).seg
     assert seg.bn_eps == 1e-3 and isinstance(seg.bn_eps, float)

@@ -1,4 +1,4 @@
-"""ulrzoo.losses against hand computations (plain python math / numpy)."""
+"""ulrzoo.train.losses against hand computations (plain python math / numpy)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from ulrzoo import losses as L
+from ulrzoo.train import losses as L
 
 
 def _softplus(x: float) -> float:

@@ -15,22 +15,23 @@ import torch
 import torch.nn.functional as F
 from omegaconf import OmegaConf
 
-from ulrzoo.checkpoint import build_sr_part, instantiate_part, load_checkpoint
-from ulrzoo.compose import choices
-from ulrzoo.config import compose, validate
+from ulrzoo.config.compose import choices
+from ulrzoo.config.identity import in_folder_name
+from ulrzoo.config.plan import Plan
+from ulrzoo.config.validation import compose, validate
+from ulrzoo.core.errors import ConfigError
+from ulrzoo.deploy.export import export
 from ulrzoo.deploy.formats import load_runner
 from ulrzoo.deploy.parity import load_split, run_batches
-from ulrzoo.errors import ConfigError
-from ulrzoo.eval import evaluate
-from ulrzoo.export import export
-from ulrzoo.identity import in_folder_name
-from ulrzoo.inference import ULRModel
+from ulrzoo.inference.checkpoint import load_checkpoint
+from ulrzoo.inference.model import ULRModel
+from ulrzoo.inference.parts import build_sr_part, instantiate_part
 from ulrzoo.metrics.efficiency import flops_per_image
 from ulrzoo.models.disc import Discriminator
 from ulrzoo.models.native_size import check_native_sr_out
-from ulrzoo.pipeline import hr_at_sr_size
-from ulrzoo.plan import Plan
-from ulrzoo.run import build_module, execute, resolve_stages
+from ulrzoo.train.evaluate import evaluate
+from ulrzoo.train.module import hr_at_sr_size
+from ulrzoo.train.run import build_module, execute, resolve_stages
 from ulrzoo.zoo.registry import get_entry
 
 
@@ -44,7 +45,7 @@ def _model(scale: str, sr: str, *extra: str) -> tuple[ULRModel, int]:
 
 
 # ---- config ---------------------------------------------------------------------------------------------------
-# config.validate still checks scale.hr / sr.in_size (24 for 16 -> 384) against every generator; the lead's change
+# config.validation.validate still checks scale.hr / sr.in_size (24 for 16 -> 384) against every generator; the lead's change
 # (validate: that check for the paper-shaped generator, check_native_sr_out for the native one) lifts this mark.
 SCALE_SR = [(scale, sr) for scale in sorted(choices("scale")) for sr in sorted(choices("sr"))]
 

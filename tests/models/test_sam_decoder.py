@@ -12,7 +12,7 @@ import torch
 import torch.nn.functional as F
 from segment_anything.modeling import MaskDecoder, PromptEncoder, TwoWayTransformer
 
-from ulrzoo.config import ConfigError, compose, validate
+from ulrzoo.config.validation import ConfigError, compose, validate
 from ulrzoo.models.sam_adapter import SamAdapterSeg
 from ulrzoo.models.sam_decoder import UNUSED_CHECKPOINT_PREFIXES
 
@@ -135,7 +135,7 @@ def test_trains_at_quick_size(batch):
 @pytest.mark.parametrize("batch", [1, 2])
 def test_trains_at_paper_scale(batch):
     cfg = compose(["+pipeline=fjl", "+seg=sam", "seg.head=sam_decoder", "scale=paper", "weights.allow_random=true"])
-    from ulrzoo.run import build
+    from ulrzoo.inference.parts import instantiate_part as build
 
     torch.manual_seed(0)
     model = build(cfg.seg).train()

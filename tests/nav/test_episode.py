@@ -8,8 +8,8 @@ import json
 import numpy as np
 import pytest
 
-from ulrzoo.errors import ConfigError
-from ulrzoo.nav.__main__ import main
+from ulrzoo.cli.nav import main
+from ulrzoo.core.errors import ConfigError
 from ulrzoo.nav.config import load_nav_config
 from ulrzoo.nav.episode import run_episode
 from ulrzoo.nav.segmenter import OracleSegmenter, model_class_names

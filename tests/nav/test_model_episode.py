@@ -11,7 +11,7 @@ import pytest
 from ulrzoo.nav.config import load_nav_config
 from ulrzoo.nav.episode import run_episode
 from ulrzoo.nav.segmenter import ModelSegmenter
-from ulrzoo.run import execute
+from ulrzoo.train.run import execute
 
 pytestmark = pytest.mark.slow
 

@@ -1,5 +1,5 @@
 """`python -m ulrzoo -m +sweep=nav`: the four Table 9 methods trained on simworld, then the 40-trial protocol
-(the step's subprocess is replaced by a recorder here; the protocol itself is tested in test_evaluate)."""
+(the step's subprocess is replaced by a recorder here; the protocol itself is tested in test_nav_config)."""
 
 from pathlib import Path
 from types import SimpleNamespace
@@ -9,7 +9,7 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from ulrzoo import sweeper
-from ulrzoo.config import CONF_DIR
+from ulrzoo.config.validation import CONF_DIR
 
 
 def _sweep():
@@ -29,7 +29,7 @@ def test_the_nav_sweep_trains_on_simworld_then_navigates_every_model_and_the_ora
     calls = []
     monkeypatch.setattr(sweeper.subprocess, "call", lambda cmd: calls.append(cmd[2:]) or 0)
     sw.run_nav([Path("runs/fjl"), Path("runs/ours")], tmp_path)
-    assert calls == [["ulrzoo.nav.evaluate", "ckpt=runs/fjl", "ckpt=runs/ours", "ckpt=oracle", f"out={tmp_path / 'nav'}"]]
+    assert calls == [["ulrzoo", "nav", "evaluate", "ckpt=runs/fjl", "ckpt=runs/ours", "ckpt=oracle", f"out={tmp_path / 'nav'}"]]
     monkeypatch.setattr(sweeper.subprocess, "call", lambda cmd: 1)
-    with pytest.raises(sweeper.NavStepError, match="nav sweep step failed: python -m ulrzoo.nav.evaluate"):
+    with pytest.raises(sweeper.NavStepError, match="nav sweep step failed: ulrzoo nav evaluate"):
         sw.run_nav([Path("runs/fjl")], tmp_path)

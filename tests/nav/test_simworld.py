@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from hydra.utils import instantiate
 
-from ulrzoo.config import compose
+from ulrzoo.config.validation import compose
+from ulrzoo.core.errors import ConfigError
 from ulrzoo.data.cache import open_split, read_manifest
 from ulrzoo.data.classes import NUM_CLASSES
-from ulrzoo.errors import ConfigError
 from ulrzoo.nav.simworld import ensure_simworld
 
 SPLITS = {"train": 6, "val": 2, "test": 2}
@@ -44,3 +44,11 @@ def test_data_simworld_composes_into_a_datamodule_of_the_run_size(tmp_path):
 def test_a_split_without_a_count_is_refused(tmp_path):
     with pytest.raises(ConfigError, match="data.splits.train"):
         ensure_simworld(tmp_path, 0, 32, {"train": None, "val": 2, "test": 2})
+
+
+def test_a_set_another_engine_rendered_is_not_reused(tmp_path):
+    folder = ensure_simworld(tmp_path, seed=0, size=32, splits=SPLITS)
+    manifest = folder / "manifest.json"
+    manifest.write_text(manifest.read_text().replace('"renderer": "mujoco"', '"renderer": "raycast"'))
+    with pytest.raises(ConfigError, match="rendered by the raycast engine.*is mujoco"):
+        ensure_simworld(tmp_path, seed=0, size=32, splits=SPLITS)

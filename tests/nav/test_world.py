@@ -7,7 +7,8 @@ import pytest
 
 from ulrzoo.data.classes import CLASS_INDEX, NUM_CLASSES
 from ulrzoo.nav.config import load_nav_config
-from ulrzoo.nav.engine import Scene
+from ulrzoo.nav.engine import Pose, make_engine
+from ulrzoo.nav.mujoco_engine import MujocoEngine, world_mjcf
 from ulrzoo.nav.simworld import random_pose
 from ulrzoo.nav.world import TARGET_CLASSES, build_world
 
@@ -17,7 +18,8 @@ CFG = load_nav_config()
 @pytest.fixture(scope="module")
 def scene():
     world = build_world(CFG.world, plan_seed=0, layout_seed=0)
-    s = Scene(world)
+    s = make_engine(CFG, world)
+    assert isinstance(s, MujocoEngine)   # the configured default
     yield s
     s.close()
 
@@ -45,11 +47,11 @@ def test_rendered_labels_agree_with_the_engines_ray_caster(scene):
     checked = agree = 0
     for _ in range(4):   # robot poses (never inside furniture: a camera inside a box sees through its faces)
         x, y, yaw = random_pose(scene.world, rng, radius=0.2)
-        _, labels = scene.render(x, y, yaw, size)
+        _, labels = scene.render(Pose(x, y, yaw), size)
         for _ in range(40):
             r, c = rng.integers(0, size, 2)
             u, v = (c + 0.5) / size * 2 - 1, 1 - (r + 0.5) / size * 2
-            geom = scene.ray_geom(x, y, yaw, u, v)
+            geom = scene.ray_geom(Pose(x, y, yaw), u, v)
             expected = 0 if geom < 0 else scene.geom_class[geom]
             checked += 1
             agree += int(labels[r, c] == expected)
@@ -61,6 +63,6 @@ def test_the_same_seeds_give_the_same_world_and_other_layouts_move_the_furniture
     a = build_world(CFG.world, 3, 1)
     b = build_world(CFG.world, 3, 1)
     c = build_world(CFG.world, 3, 2)
-    assert a.to_mjcf() == b.to_mjcf() and a.textures() == b.textures()
+    assert world_mjcf(a) == world_mjcf(b) and a.textures() == b.textures()
     assert [r for r in a.rooms] == [r for r in c.rooms]          # the same house ...
     assert [p.footprint for p in a.pieces] != [p.footprint for p in c.pieces]   # ... furnished differently

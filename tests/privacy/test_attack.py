@@ -6,9 +6,9 @@ import json
 import pytest
 import torch
 
-from ulrzoo.checkpoint import load_checkpoint
-from ulrzoo.errors import reset_warn_once
-from ulrzoo.privacy.attack import main
+from ulrzoo.cli.attack import main
+from ulrzoo.core.errors import reset_warn_once
+from ulrzoo.inference.checkpoint import load_checkpoint
 
 
 def test_attack_trains_and_writes_a_loadable_checkpoint(tmp_path, capsys, monkeypatch):
@@ -30,7 +30,7 @@ def test_attack_trains_and_writes_a_loadable_checkpoint(tmp_path, capsys, monkey
     res = json.loads((out / "results.json").read_text())["attack"]
     assert res["steps"] == 2 and res["loss_weights"] == {"l1": 1.0, "percep": 0.05}
 
-    from ulrzoo.privacy.__main__ import main as evaluate_main
+    from ulrzoo.cli.privacy import main as evaluate_main
     ev = tmp_path / "ev"
     assert evaluate_main(["data.num=4", "evaluator=face", "resolutions=8", f"attack={out}", f"out={ev}"]) == 0
     rows = json.loads((ev / "results.json").read_text())["privacy"]["rows"]

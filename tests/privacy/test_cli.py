@@ -1,12 +1,12 @@
-"""`python -m ulrzoo.privacy` end to end with a real (tiny) trained run as ckpt=: its SR rows, zero-shot
+"""`ulrzoo privacy` end to end with a real (tiny) trained run as ckpt=: its SR rows, zero-shot
 segmentation on the set's labels, the results block, and that nothing is written outside out=."""
 
 import json
 
 import pytest
 
-from ulrzoo.privacy.__main__ import main
-from ulrzoo.run import execute
+from ulrzoo.cli.privacy import main
+from ulrzoo.train.run import execute
 
 
 @pytest.mark.slow   # trains a tiny Ours run (three stages), ~1 min on a free core

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from ulrzoo.errors import ConfigError
+from ulrzoo.core.errors import ConfigError
 from ulrzoo.privacy.folder import PrivacyFolder
 
 
@@ -53,7 +53,7 @@ def test_unreadable_images_named(tmp_path):
 
 
 def test_cli_bad_folder_is_one_clear_error(tmp_path, capsys):
-    from ulrzoo.privacy.__main__ import main
+    from ulrzoo.cli.privacy import main
     assert main(["data=privacy_folder", f"data.root={tmp_path}", f"out={tmp_path / 'o'}"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: data.root=") and err.count("\n") == 1

@@ -9,7 +9,7 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from ulrzoo import sweeper
-from ulrzoo.config import CONF_DIR
+from ulrzoo.config.validation import CONF_DIR
 
 sw_ns = SimpleNamespace()
 
@@ -30,9 +30,9 @@ def test_the_privacy_sweep_runs_the_resolution_entries_then_attacks_and_evaluati
     cfg, sw = _sweeper()
     assert cfg.sweep.name == "privacy" and sw.entries == ["ours-8", "ours", "ours-32"]
     cmds = sweeper.privacy_commands(sw.privacy, [Path("r8"), Path("r16")], tmp_path)
-    assert [c[2:6] for c in cmds[:3]] == [["ulrzoo.privacy.attack", "train", "data=privacy_synthetic", f"lr_size={n}"]
+    assert [c[2:7] for c in cmds[:3]] == [["ulrzoo", "attack", "train", "data=privacy_synthetic", f"lr_size={n}"]
                                           for n in (8, 16, 32)]
-    assert cmds[3][2:] == ["ulrzoo.privacy", "data=privacy_synthetic", "evaluator=ocr,face", "ckpt=r8", "ckpt=r16",
+    assert cmds[3][2:] == ["ulrzoo", "privacy", "data=privacy_synthetic", "evaluator=ocr,face", "ckpt=r8", "ckpt=r16",
                            *(f"attack={tmp_path / f'attack-lr{n}'}" for n in (8, 16, 32)), f"out={tmp_path / 'privacy'}"]
 
 
@@ -43,8 +43,8 @@ def test_privacy_steps_reuse_attackers_and_fail_clearly(tmp_path, monkeypatch):
     calls = []
     monkeypatch.setattr(sweeper.subprocess, "call", lambda cmd: calls.append(cmd[2:]) or 0)
     sw.run_privacy([Path("r8")], tmp_path)
-    assert [c[0] for c in calls] == ["ulrzoo.privacy.attack", "ulrzoo.privacy.attack", "ulrzoo.privacy"]
+    assert [c[1] for c in calls] == ["attack", "attack", "privacy"]   # python -m ulrzoo attack | privacy
     assert "lr_size=16" not in sum(calls, [])
     monkeypatch.setattr(sweeper.subprocess, "call", lambda cmd: 1)
-    with pytest.raises(sweeper.PrivacyStepError, match="privacy sweep step failed: python -m ulrzoo.privacy.attack"):
+    with pytest.raises(sweeper.PrivacyStepError, match="privacy sweep step failed: ulrzoo attack"):
         sw.run_privacy([Path("r8")], tmp_path)

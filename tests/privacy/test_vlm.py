@@ -151,7 +151,7 @@ def test_refused_model_and_endpoint_down_keep_the_cache(server_factory, tmp_path
 
 def test_key_goes_in_the_header_only(server_factory, tmp_path, monkeypatch, capsys):
     """The CLI end to end with evaluator=vlm: the key reaches the endpoint and nothing else."""
-    from ulrzoo.privacy.__main__ import main
+    from ulrzoo.cli.privacy import main
 
     key = "sk-test-DO-NOT-LEAK-0123456789"
     monkeypatch.setenv("ULRZOO_TEST_VLM_KEY", key)

@@ -79,7 +79,7 @@ def test_claims_from_runs_pair_by_seed(tmp_path):
 
 def test_the_zoo_readme_says_which_orderings_reproduce(tmp_path):
     three_seeds(tmp_path)
-    text = zoo_readme(collect([tmp_path]).records, load_zoo(), "python -m ulrzoo.report X", "R")
+    text = zoo_readme(collect([tmp_path]).records, load_zoo(), "ulrzoo report X", "R")
     section = text.split("## Which of the paper's orderings reproduce here")[1].split("## Reproduce")[0]
     holds, rest = section.split("Do not reproduce")
     p = paired_test(OURS, FJL)[1]

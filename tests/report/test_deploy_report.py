@@ -1,4 +1,4 @@
-"""The report's deployment table and speed figure from a hand-written ``bench --deploy --out`` results.json."""
+"""The report's deployment table and speed figure from a hand-written ``bench deploy=true out=DIR`` results.json."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import contextlib
 import io
 import json
 
-from ulrzoo.report.__main__ import main
+from ulrzoo.cli.report import main
 from ulrzoo.report.collect import collect
 
 from helpers.markdown import cell
@@ -14,7 +14,7 @@ from helpers.markdown import cell
 
 def bench_results(folder, rows):
     folder.mkdir(parents=True)
-    block = {"cpu": "Test CPU (avx2)", "cores": 2, "torch": "2.x", "command": "python -m ulrzoo.bench --deploy",
+    block = {"cpu": "Test CPU (avx2)", "cores": 2, "torch": "2.x", "command": "ulrzoo bench deploy=true",
              "date": "2026-12-16 21:00 UTC", "rows": rows}
     (folder / "results.json").write_text(json.dumps({"deploy": block}))
     return folder
@@ -36,13 +36,13 @@ def test_deploy_table_and_speed_figure(tmp_path):
     out = tmp_path / "rep"
     err = io.StringIO()
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
-        assert main([str(bench), "--out", str(out)]) == 0, err.getvalue()
+        assert main([str(bench), f"out={out}"]) == 0, err.getvalue()
     md = (out / "tables" / "deploy.md").read_text()
     assert cell(md, "ours-native [medium] onnx int8", "ms/frame") == "5.0"
     assert cell(md, "ours-native [medium] onnx int8", "vs eager fp32") == "4.00"
     assert cell(md, "ours-native [medium] onnx int8", "mIoU change (pt)") == "-0.05"
     assert cell(md, "ours (native, random weights) [medium] onnx fp32", "mIoU") == "—"
-    assert "Test CPU (avx2)" in md and "python -m ulrzoo.bench --deploy" in md
+    assert "Test CPU (avx2)" in md and "ulrzoo bench deploy=true" in md
     png = out / "figures" / "speed.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 2000
 
@@ -65,10 +65,10 @@ def test_speed_figure_from_runs_alone(tmp_path):
 
 
 def test_the_bench_writes_what_the_report_reads(tmp_path):
-    from ulrzoo.bench import write_deploy_results
+    from ulrzoo.cli.bench import write_deploy_results
 
-    path = write_deploy_results(tmp_path / "bench", [row("ours", "onnx", "fp32", 10.0, 2.0)], "python -m ulrzoo.bench x")
+    path = write_deploy_results(tmp_path / "bench", [row("ours", "onnx", "fp32", 10.0, 2.0)], "ulrzoo bench x")
     raw = json.loads(path.read_text())
-    assert path.name == "results.json" and raw["deploy"]["command"] == "python -m ulrzoo.bench x"
+    assert path.name == "results.json" and raw["deploy"]["command"] == "ulrzoo bench x"
     assert "cpu" in raw["deploy"] and raw["deploy"]["rows"][0]["ms"] == 10.0
     assert len(collect([tmp_path / "bench"]).deploy) == 1

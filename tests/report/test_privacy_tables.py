@@ -9,7 +9,7 @@ import io
 import json
 from pathlib import Path
 
-from ulrzoo.report.__main__ import main
+from ulrzoo.cli.report import main
 
 from helpers.markdown import cell
 
@@ -46,7 +46,7 @@ def fake_ours16(folder: Path) -> Path:
 def report(*dirs, out):
     buf_out, buf_err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(buf_out), contextlib.redirect_stderr(buf_err):
-        rc = main([*map(str, dirs), "--out", str(out)])
+        rc = main([*map(str, dirs), f"out={out}"])
     return rc, buf_err.getvalue()
 
 

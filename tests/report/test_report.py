@@ -1,4 +1,4 @@
-"""`python -m ulrzoo.report`: tables, figures and the zoo README from run folders.
+"""`ulrzoo report`: tables, figures and the zoo README from run folders.
 
 Two kinds of tests: one module fixture of three tiny REAL runs (pp-deep, fjl-deep at seeds 0 and 1) whose
 report is checked against their results.json, numpy and zoo.yaml; and fast tests on hand-written results.
@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 import yaml
 
-from ulrzoo.report.__main__ import main
+from ulrzoo.cli.report import main
 from ulrzoo.report.collect import ReportInputError, Stat, collect
 from ulrzoo.report.figures import NO_PRIVACY, pareto_front, privacy_figure, qualitative_figure
 from ulrzoo.report.tables import SPECS, build_table, build_tables, check_paper_numbers
@@ -82,7 +82,7 @@ def check_tabular(tex: str) -> int:
 
 @pytest.fixture(scope="module")
 def real(tmp_path_factory, tiny_cfg):
-    from ulrzoo.run import execute
+    from ulrzoo.train.run import execute
 
     root = tmp_path_factory.mktemp("report")
     sweep = root / "sweep"
@@ -95,7 +95,7 @@ def real(tmp_path_factory, tiny_cfg):
     (sweep / "crashed-run").mkdir()
     (sweep / "crashed-run" / "config.yaml").write_text("seed: 0\n")
     out, readme = root / "report", root / "README.md"
-    rc, stdout, stderr = run_report(sweep, "--out", out, "--zoo-readme", readme)
+    rc, stdout, stderr = run_report(sweep, f"out={out}", f"zoo_readme={readme}")
     assert rc == 0, stderr
     return {"results": results, "out": out, "readme": readme, "stdout": stdout, "stderr": stderr, "sweep": sweep}
 
@@ -180,7 +180,7 @@ def test_figures_are_nonempty_png_and_pdf(real):
 
 def test_readme_report_index_and_printed_paths(real):
     readme = real["readme"].read_text()
-    assert "python -m ulrzoo.report" in readme and "python -m ulrzoo.zoo run" in readme
+    assert "ulrzoo report" in readme and "ulrzoo zoo run" in readme
     for (name, seed), res in real["results"].items():
         assert res["run"]["dir"] in readme and f"`{name}`" in readme
     fjl = next(line for line in readme.splitlines() if line.startswith("| `fjl-deep` |"))
@@ -332,7 +332,7 @@ def test_corrupt_results_json_is_named_and_the_command_fails(tmp_path):
     bad.write_text('{"run": {"pipeline": ')
     with pytest.raises(ReportInputError, match=re.escape(str(bad))):
         collect([tmp_path])
-    rc, _, err = run_report(tmp_path, "--out", tmp_path / "rep", "--zoo-readme", "none")
+    rc, _, err = run_report(tmp_path, f"out={tmp_path / 'rep'}", "zoo_readme=none")
     assert rc == 2 and str(bad) in err and "corrupt" in err
     bad.write_text('{"test": {}}')
     with pytest.raises(ReportInputError, match="lacks \\['run'\\]"):
@@ -405,28 +405,30 @@ def test_a_report_on_folders_without_runs_fails_and_writes_nothing(tmp_path, zoo
     fake_run(stage_only / "sr", "sr_pretrain", "deeplab")  # a stage result is no run of the report
     for dirs in ([empty], [crashed.parent], [stage_only], [empty, crashed.parent]):
         out = tmp_path / f"out-{len(dirs)}-{dirs[0].name}"
-        rc, stdout, err = run_report(*dirs, "--out", out)
+        rc, stdout, err = run_report(*dirs, f"out={out}")
         assert rc == 2 and stdout == "", err
         assert "no run to report under" in err and all(str(d) in err for d in dirs), err
         assert not out.exists()
         _readmes_untouched(zoo_copy)
-    assert "crashed" in run_report(crashed.parent, "--out", tmp_path / "o")[2]  # the unfinished run is named
-    assert "1 sr_pretrain" in run_report(stage_only, "--out", tmp_path / "o")[2]  # and the stage left out
+    assert "crashed" in run_report(crashed.parent, f"out={tmp_path / 'o'}")[2]  # the unfinished run is named
+    assert "1 sr_pretrain" in run_report(stage_only, f"out={tmp_path / 'o'}")[2]  # and the stage left out
 
 
 def test_the_zoo_readme_is_written_only_when_asked(tmp_path, zoo_copy):
     runs = tmp_path / "runs"
     fake_run(runs / "a", "pp", "deeplab", zoo="pp-deep")
     out = tmp_path / "rep"
-    rc, stdout, err = run_report(runs, "--out", out)
+    rc, stdout, err = run_report(runs, f"out={out}")
     assert rc == 0, err
     _readmes_untouched(zoo_copy)
     printed = [Path(p) for p in stdout.split()]
     assert out / "report.md" in printed and not any(p.name == "README.md" for p in printed)
     assert "Zoo README" not in (out / "report.md").read_text()
     asked = tmp_path / "mine" / "README.md"
-    rc, stdout, err = run_report(runs, "--out", out, "--zoo-readme", asked)
+    rc, stdout, err = run_report(runs, "--out", out, "--zoo-readme", asked)   # the old flags, for one release
     assert rc == 0, err
+    assert f"warning: --out is deprecated; use out={out}" in err
+    assert f"warning: --zoo-readme is deprecated; use zoo_readme={asked}" in err
     assert asked in [Path(p) for p in stdout.split()] and "| `pp-deep` |" in asked.read_text()
     assert f"Zoo README: `{asked}`" in (out / "report.md").read_text()
     _readmes_untouched(zoo_copy)
@@ -438,7 +440,7 @@ def test_table_files_carry_the_papers_numbers_and_old_ones_are_flagged(tmp_path,
     out = tmp_path / "rep"
     (out / "tables").mkdir(parents=True)
     (out / "tables" / "zeroshot.md").write_text("from an older report\n")
-    rc, _, err = run_report(runs, "--out", out)
+    rc, _, err = run_report(runs, f"out={out}")
     assert rc == 0, err
     names = sorted(p.stem for p in (out / "tables").glob("*.md"))
     assert names == sorted(["table3", "table4", "table5", "table6", "table8", "table11", "ours", "other", "zeroshot"])
@@ -470,13 +472,13 @@ def test_a_zoo_file_with_the_old_table_keys_fails_naming_the_new_key(tmp_path, z
     runs = tmp_path / "runs"
     fake_run(runs / "a", "pp", "deeplab", zoo="pp-deep")
     zoo_copy["zoo"].write_text(yaml.safe_dump(_old_numbering(ZOO_YAML, keep_names=True)))
-    rc, _, err = run_report(runs, "--out", tmp_path / "r1")
+    rc, _, err = run_report(runs, f"out={tmp_path / 'r1'}")
     assert rc == 2 and "entry 'pp384-sam' names tables ['resolution']" in err, err  # the first old key
     assert all(f"{old} is now {new}" in err for old, new in
                (("zeroshot", "table6"), ("resolution", "table8"), ("alpha", "table11"))), err
     # Only table5/table6 (valid names, old meaning): the registry accepts them, the report refuses them.
     zoo_copy["zoo"].write_text(yaml.safe_dump(_old_numbering(ZOO_YAML, keep_names=False)))
-    rc, _, err = run_report(runs, "--out", tmp_path / "r2")
+    rc, _, err = run_report(runs, f"out={tmp_path / 'r2'}")
     assert rc == 2, err
     assert "entry 'pp-deep': paper numbers ARI, BF, covering, fid, lpips, mAcc, mIoU, psnr, ssim under table5" in err
     assert "Table 5 reports MPICD; it belongs under table4" in err

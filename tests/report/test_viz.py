@@ -9,8 +9,8 @@ import pytest
 import torch
 from PIL import Image
 
+from ulrzoo.core.viz import grid_layout, qualitative_grid, save_image_atomic, upsample_nearest
 from ulrzoo.data.classes import CLASS_NAMES, PALETTE
-from ulrzoo.viz import grid_layout, qualitative_grid, save_image_atomic, upsample_nearest
 
 HR = 64
 

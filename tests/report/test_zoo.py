@@ -1,4 +1,4 @@
-"""The baseline zoo: the registry against the paper's tables, and the `python -m ulrzoo.zoo` command."""
+"""The baseline zoo: the registry against the paper's tables, and the `ulrzoo zoo` command."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from ulrzoo.config import compose, validate
-from ulrzoo.zoo.__main__ import format_list, main, run_argv
+from ulrzoo.cli.zoo import format_list, main, run_argv
+from ulrzoo.config.validation import compose, validate
 from ulrzoo.zoo.registry import ZooError, entries_in, get_entry, load_zoo, match_run
 
 # Table 3 as /work/shared/reference.md gives it (the paper's numbers): input, type, seg, mIoU, mAcc, seconds.
@@ -122,12 +122,21 @@ def test_list_shows_every_entry_with_its_first_tables_numbers(capsys):
 
 
 def test_list_of_one_table_shows_that_tables_numbers(capsys):
-    assert main(["list", "--table", "table6"]) == 0
+    assert main(["list", "table=table6"]) == 0
     lines = capsys.readouterr().out.splitlines()[1:-1]
     assert [line.split()[0] for line in lines] == list(PAPER_ZEROSHOT)
     for line in lines:
         miou, macc = PAPER_ZEROSHOT[line.split()[0]]
         assert f"{miou:.4f}  {macc:.4f}" in line
+
+
+def test_list_takes_the_old_table_flag_for_one_release_with_a_warning(capsys):
+    assert main(["list", "table=table6"]) == 0
+    new = capsys.readouterr().out
+    assert main(["list", "--table", "table6"]) == 0
+    captured = capsys.readouterr()
+    assert captured.out == new
+    assert captured.err.strip() == "warning: --table is deprecated; use table=table6"
 
 
 def test_tables_4_5_8_11_hold_the_papers_numbers_under_the_papers_table_numbers():
@@ -149,8 +158,7 @@ def test_old_table_keys_are_refused_naming_the_new_key(tmp_path, capsys):
     for old, new in (("zeroshot", "table6"), ("resolution", "table8"), ("alpha", "table11")):
         with pytest.raises(ZooError, match=f"unknown table '{old}'.*{old} is now {new}"):
             entries_in(old)
-        with pytest.raises(SystemExit):  # argparse: invalid choice, listing the new keys
-            main(["list", "--table", old])
+        assert main(["list", f"table={old}"]) == 2   # a usage error: invalid choice, listing the new keys
         assert "table6" in capsys.readouterr().err
     bad = tmp_path / "zoo.yaml"
     bad.write_text("entries:\n  - {name: x, label: X, overrides: [+pipeline=pp, +seg=deeplab], tables: [zeroshot],\n"
@@ -190,7 +198,7 @@ def test_run_arguments_user_override_wins():
 def test_run_executes_the_entry_and_records_it(tmp_path, tiny):
     over = [o for o in tiny(tmp_path) if not o.startswith("disc.")]   # pp has no discriminator
     env = {**os.environ, "WANDB_MODE": "disabled"}
-    proc = subprocess.run([sys.executable, "-m", "ulrzoo.zoo", "run", "pp-deep", *over], cwd=tmp_path, env=env,
+    proc = subprocess.run([sys.executable, "-m", "ulrzoo", "zoo", "run", "pp-deep", *over], cwd=tmp_path, env=env,
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert "python -m ulrzoo +pipeline=pp +seg=deeplab zoo=pp-deep scale.hr=32" in proc.stderr

@@ -28,8 +28,8 @@ from typing import Any
 import numpy as np
 
 import ulrzoo
+from ulrzoo.core.io import atomic_write_json, atomic_write_text
 from ulrzoo.data.classes import CLASS_NAMES, NUM_CLASSES
-from ulrzoo.io import atomic_write_json, atomic_write_text
 
 FORMAT_VERSION = 1
 MANIFEST = "manifest.json"
@@ -43,7 +43,7 @@ class CacheError(RuntimeError):
 
 
 def _rerun(root: Path) -> str:
-    return f"rerun `python -m ulrzoo.data.prepare ... --out {root} --force` to rebuild it"
+    return f"rerun `ulrzoo prepare ... out={root} force=true` to rebuild it"
 
 
 # ----------------------------------------------------------------------------------------
@@ -89,9 +89,9 @@ def check_target(out: str | Path, force: bool = False) -> None:
     out = Path(os.path.abspath(out))
     if out.exists():
         if not out.is_dir() or (not (out / MANIFEST).is_file() and any(out.iterdir())):
-            raise CacheError(f"{out} exists and is not a prepared cache; choose another --out or remove it")
+            raise CacheError(f"{out} exists and is not a prepared cache; choose another out=or remove it")
         if (out / MANIFEST).is_file() and not force:
-            raise CacheError(f"{out} already holds a prepared cache; pass --force to replace it "
+            raise CacheError(f"{out} already holds a prepared cache; pass force=true to replace it "
                              "(the old one is kept until the new one is complete)")
     _refuse_live_partial(out)
 
@@ -200,7 +200,7 @@ class CacheWriter:
 
     def _publish(self) -> None:
         old = None
-        if self.out.exists():   # only a complete cache with --force, or an empty folder, gets here
+        if self.out.exists():   # only a complete cache with force=true, or an empty folder, gets here
             old = self.out.parent / f"{self.out.name}.old-{os.getpid()}"
             os.replace(self.out, old)
         try:
@@ -247,7 +247,7 @@ def read_manifest(root: str | Path) -> dict[str, Any]:
         partials = sorted(root.parent.glob(f"{root.name}.partial-*")) if root.parent.is_dir() else []
         extra = f" (an interrupted prepare left {partials[0]})" if partials else ""
         raise CacheError(f"prepared cache {root} does not exist{extra}; create it with "
-                         f"`python -m ulrzoo.data.prepare {{sunrgbd,nyuv2}} --src SOURCE --out {root}`")
+                         f"`ulrzoo prepare {{sunrgbd,nyuv2}} src=SOURCE out={root}`")
     if not path.is_file():
         raise CacheError(f"{root} has no {MANIFEST}: not a prepared cache, or an interrupted prepare; "
                          f"rerun prepare ({_rerun(root)})")

@@ -16,7 +16,7 @@ degradation of that HR crop, as in the paper's simulation.
 
 Native ULR frames (images already at the degradation's ``lr_size``) are refused: every item must
 carry ``hr`` for the image metrics, and labels must be at HR size. To segment unlabeled native
-frames, run ``python -m ulrzoo.predict ckpt=PATH input=DIR out=DIR`` instead.
+frames, run ``ulrzoo predict ckpt=PATH input=DIR out=DIR`` instead.
 
 Splits: by default every pair is in ``test`` (``splits: {test: null}``). With
 ``fractions={train: .8, val: .1, test: .1}`` the pairs, sorted by name, are shuffled by
@@ -309,7 +309,7 @@ class FolderScenes(Dataset):
             "label mode": "label file(s) are not class-id maps",
             "native": (f"image(s) are native {lr}x{lr} ULR frames: this dataset derives lr from an HR image, and "
                        "a native-LR set needs HR images with labels at HR size (hr is needed by the image "
-                       "metrics); segment unlabeled native frames with `python -m ulrzoo.predict ckpt=PATH "
+                       "metrics); segment unlabeled native frames with `ulrzoo predict ckpt=PATH "
                        "input=DIR out=DIR`"),
             "size": "label(s) differ in size from their image",
             "small": (f"image(s) are smaller than the {self.hr_size}x{self.hr_size} crop; use data.resize=true "

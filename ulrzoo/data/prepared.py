@@ -31,7 +31,7 @@ class PreparedScenes(Dataset):
         split: "train", "val" or "test".
         num: the first ``num`` items, or None for all of them.
         degradation: HR -> LR transform (``Degradation``).
-        root: the cache folder written by ``python -m ulrzoo.data.prepare``.
+        root: the cache folder written by ``ulrzoo prepare``.
         hr_size: side of the items; None = the cache's crop size, else resized on load
             (cv2 INTER_AREA for RGB, INTER_NEAREST for labels and depth).
         with_depth: add ``depth_hr`` (1,H,W) = mm/10000 clamped to [0,1], 16-bit quantized, and
@@ -53,7 +53,7 @@ class PreparedScenes(Dataset):
                              f"num must be an int in [0, {available}] or None (all), got {num!r}")
         if with_depth and arrays.depth is None:
             raise CacheError(f"PreparedScenes: with_depth=True but {self.root} was prepared without depth "
-                             "(its source had none, or --no-depth); set data.depth=false or prepare from a source with depth")
+                             "(its source had none, or depth=false); set data.depth=false or prepare from a source with depth")
         self.crop_size = int(self.manifest["crop_size"])
         if hr_size is not None and (int(hr_size) != hr_size or hr_size < 1):
             raise ValueError(f"PreparedScenes: hr_size must be a positive int or None, got {hr_size!r}")
@@ -110,7 +110,7 @@ def prepared_datamodule(root: str | Path, hr_size: int | None, degradation: Degr
     for a quick check; a split missing from it is not loaded.
     """
     if root is None or str(root) in ("", "???"):
-        raise CacheError("data.root is not set: pass data.root=PATH of a cache made by python -m ulrzoo.data.prepare")
+        raise CacheError("data.root is not set: pass data.root=PATH of a cache made by ulrzoo prepare")
     manifest = read_manifest(root)   # fail at construction, not in the first training step
     if int(num_classes) != NUM_CLASSES:
         raise ValueError(f"prepared_datamodule: {root} holds the paper's {NUM_CLASSES} classes "

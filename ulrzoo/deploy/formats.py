@@ -20,10 +20,10 @@ import onnx
 import onnxruntime as ort
 import torch
 
+from ulrzoo.core.errors import ConfigError
+from ulrzoo.core.io import atomic_write_bytes
 from ulrzoo.data.classes import CLASS_NAMES
 from ulrzoo.deploy.frame_model import FrameModel
-from ulrzoo.errors import ConfigError
-from ulrzoo.io import atomic_write_bytes
 
 FORMATS = {"onnx": ".onnx", "torchscript": ".ts", "pt2": ".pt2"}
 BACKENDS = ("eager", *FORMATS)
@@ -50,7 +50,7 @@ def check_frames(frames: np.ndarray, meta: dict[str, Any], where: str) -> np.nda
         raise FrameInputError(
             f"{where} takes uint8 frames of shape (batch, {', '.join(map(str, want))}) (height, width, RGB: the "
             f"camera's ULR frame as it is); got {frames.dtype} {tuple(frames.shape)}. Reduce an image with the "
-            "model's own preprocessing (ulrzoo.checkpoint.load_checkpoint(...).preprocess) and keep it uint8.")
+            "model's own preprocessing (ulrzoo.inference.checkpoint.load_checkpoint(...).preprocess) and keep it uint8.")
     return np.ascontiguousarray(frames)
 
 
@@ -164,14 +164,14 @@ def load_runner(path: str | os.PathLike, threads: int | None = None) -> Runner:
     fmt = next((f for f, suffix in FORMATS.items() if path.suffix == suffix), None)
     if fmt is None:
         raise ConfigError(f"{path}: not an exported model (expected {', '.join(FORMATS.values())}); write one with "
-                          "`python -m ulrzoo.export ckpt=... format=onnx out=PATH`")
+                          "`ulrzoo export ckpt=... format=onnx out=PATH`")
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such exported model; write it with `python -m ulrzoo.export`")
+        raise FileNotFoundError(f"{path}: no such exported model; write it with `ulrzoo export`")
     try:
         return OnnxRunner(path, threads) if fmt == "onnx" else TorchRunner(path, fmt)
     except (KeyError, json.JSONDecodeError) as err:
         raise ConfigError(f"{path}: a {fmt} file without ulrzoo's metadata ({err}); export it with "
-                          "`python -m ulrzoo.export`") from err
+                          "`ulrzoo export`") from err
     except Exception as err:  # a truncated or foreign file: ONNX Runtime's and torch's errors share no base class
         raise ConfigError(f"{path}: cannot be read as a {fmt} model ({type(err).__name__}: {str(err)[:200]}); "
-                          "export it again with `python -m ulrzoo.export`") from err
+                          "export it again with `ulrzoo export`") from err

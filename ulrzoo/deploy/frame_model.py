@@ -17,10 +17,10 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from ulrzoo.checkpoint import LoadedModel
+from ulrzoo.core.errors import ConfigError
 from ulrzoo.data.degrade import _clip8, _pil_coeffs
-from ulrzoo.errors import ConfigError
-from ulrzoo.inference import ULRModel
+from ulrzoo.inference.checkpoint import LoadedModel
+from ulrzoo.inference.model import ULRModel
 
 OUTPUTS = ("labels", "logits", "sr")
 

@@ -1,6 +1,6 @@
 """How far a backend is from the eager fp32 model: logits, labels and mIoU on a model's own data split.
 
-Frames come from the data the model is scored on (``ulrzoo.eval.eval_config``: a run's own data, sizes and
+Frames come from the data the model is scored on (``ulrzoo.train.evaluate.eval_config``: a run's own data, sizes and
 degradation; the synthetic set at the model's scale for the authors' checkpoint), each reduced by the model's
 own preprocessing, so every backend sees exactly the frames ``predict`` would.
 """
@@ -14,9 +14,9 @@ import torch
 from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
-from ulrzoo.checkpoint import LoadedModel
+from ulrzoo.config.eval_data import eval_config
 from ulrzoo.deploy.formats import Runner
-from ulrzoo.eval import eval_config
+from ulrzoo.inference.checkpoint import LoadedModel
 from ulrzoo.metrics.semantic import SegMetrics
 
 LOGIT_TOLERANCE = 1e-4      # fp32 exports: max |logit difference| to eager

@@ -18,8 +18,8 @@ from onnx import TensorProto
 from onnxruntime.quantization import CalibrationDataReader, CalibrationMethod, QuantFormat, QuantType, quantize_static
 from onnxruntime.quantization.shape_inference import quant_pre_process
 
+from ulrzoo.core.io import atomic_write_bytes
 from ulrzoo.deploy.formats import META_NAME
-from ulrzoo.io import atomic_write_bytes
 
 PRECISIONS = ("fp32", "bf16", "int8")
 QUANTIZED_OPS = ("Conv", "ConvTranspose", "MatMul", "Gemm")

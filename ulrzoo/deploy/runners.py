@@ -3,7 +3,7 @@
 Exports are made on first use and kept in ``<cache>/deploy/<model sha256[:16]>/<backend>-<precision><suffix>``
 (the cache of ``paths.cache_dir``), so ``predict backend=onnx`` pays the export once. int8 is calibrated on
 the model's train split. ``DeployedPredictor`` gives ``predict`` the same per-image contract as
-``ulrzoo.inference.Inference``.
+``ulrzoo.inference.model.Inference``.
 """
 
 from __future__ import annotations
@@ -15,13 +15,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ulrzoo.checkpoint import LoadedModel
+from ulrzoo.core.errors import ConfigError
+from ulrzoo.core.io import sha256_file
 from ulrzoo.deploy.formats import BACKENDS, FORMATS, EagerRunner, Runner, export_file, load_runner
 from ulrzoo.deploy.frame_model import OUTPUTS, frame_model
 from ulrzoo.deploy.parity import load_split
 from ulrzoo.deploy.precision import PRECISIONS, quantize_int8
-from ulrzoo.errors import ConfigError
-from ulrzoo.io import sha256_file
+from ulrzoo.inference.checkpoint import LoadedModel
 
 CALIBRATION_FRAMES = 32
 

@@ -103,7 +103,7 @@ def time_inference(fn: Callable[..., Any], example_input: Tensor | Sequence[Any]
 
 def efficiency(model: nn.Module, x: Tensor, depth: Tensor | None = None,
                device: str | torch.device = "cpu") -> dict[str, Any]:
-    """What a run and an eval record of a deployable model (``ulrzoo.inference.ULRModel``): inference seconds
+    """What a run and an eval record of a deployable model (``ulrzoo.inference.model.ULRModel``): inference seconds
     per image (batch 1, LR -> HR logits, median after warm-up), FLOPs per image, parameters, device.
 
     ``x``: one input (1, 3, h, w); ``depth``: its depth frame for RGB-D models, else None."""

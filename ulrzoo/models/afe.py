@@ -21,6 +21,7 @@ from torch import nn
 
 from ulrzoo.models.norm import IMAGENET_MEAN, IMAGENET_STD
 from ulrzoo.models.pretrained import load_state_dict_file, resolve_weights_file, warn_once
+from ulrzoo.models.segmenter import Segmenter
 
 __all__ = [
     "IMAGENET_MEAN",
@@ -141,7 +142,7 @@ class VGGFeatures(FeatureExtractor):
         layer: ``convB_L`` (output before its ReLU, the ESRGAN choice), ``reluB_L`` or ``poolB``.
         weights: local torchvision VGG state dict (e.g. ``vgg19-dcbb9e9d.pth``); only ``features.*``
             keys are used. None: random initialisation on purpose, no warning (a run's missing files are
-            reported once by ``ulrzoo.config.check_weights``).
+            reported once by ``ulrzoo.config.validation.check_weights``).
         allow_random: when ``weights`` is given but missing, warn once instead of raising.
     """
 
@@ -399,14 +400,14 @@ class SegmenterFeatures(FeatureExtractor):
     """``afe=hr_seg``: a segmenter's encoder (its ``features``: RGB [0, 1] -> deepest encoder features), frozen.
 
     ``segmenter`` is built from the run's seg config; the run loads the ``from_stage`` stage's seg weights
-    into it (``ulrzoo.run.build_module``). The segmenter normalizes its own input.
+    into it (``ulrzoo.train.run.build_module``). The segmenter normalizes its own input.
     """
 
     def __init__(self, segmenter: nn.Module, from_stage: str = "hr_seg") -> None:
         super().__init__()
-        if not callable(getattr(segmenter, "features", None)):
-            raise TypeError(f"SegmenterFeatures: {type(segmenter).__name__} has no features(x) method "
-                            "(deeplab, sam and dformer have one)")
+        if not isinstance(segmenter, Segmenter):
+            raise TypeError(f"SegmenterFeatures: {type(segmenter).__name__} is not a Segmenter (ulrzoo.models.segmenter: "
+                            "forward(x, depth=None), features(x), rgb_only); deeplab, sam and dformer are")
         self.segmenter, self.from_stage = segmenter, from_stage
         self._freeze()
 

@@ -27,6 +27,7 @@ from torch import nn
 from torchvision.models.resnet import BasicBlock, Bottleneck
 
 from ulrzoo.models.norm import IMAGENET_MEAN, IMAGENET_STD, SingleValueSafeBatchNorm2d
+from ulrzoo.models.segmenter import refuse_depth
 
 __all__ = ["DeepLabV3Plus", "ResNetEncoder", "IMAGENET_MEAN", "IMAGENET_STD"]
 
@@ -181,6 +182,8 @@ class DeepLabV3Plus(nn.Module):
             (same state-dict keys).
     """
 
+    rgb_only = True   # the Segmenter contract (ulrzoo.models.segmenter); conf/seg agrees
+
     def __init__(
         self,
         num_classes: int = 14,
@@ -252,7 +255,8 @@ class DeepLabV3Plus(nn.Module):
             x = (x - self.pixel_mean) / self.pixel_std
         return self.backbone(x)[0]
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, depth: torch.Tensor | None = None) -> torch.Tensor:
+        refuse_depth("DeepLabV3Plus", depth)
         if x.ndim != 4 or x.shape[1] != 3:
             raise ValueError(f"DeepLabV3Plus.forward: expected (B, 3, H, W) RGB in [0, 1], got shape {tuple(x.shape)}")
         if min(x.shape[2:]) < 16:

@@ -469,6 +469,8 @@ class DFormerSeg(nn.Module):
             decode head's norm layers; the encoder's BatchNorms keep PyTorch's 1e-5).
     """
 
+    rgb_only = False   # the Segmenter contract (ulrzoo.models.segmenter); conf/seg agrees
+
     def __init__(
         self,
         num_classes: int = 14,

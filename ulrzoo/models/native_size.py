@@ -6,7 +6,7 @@ segmenter runs at that size and its logits are upsampled to ``scale.hr``, so the
 
 from __future__ import annotations
 
-from ulrzoo.errors import ConfigError
+from ulrzoo.core.errors import ConfigError
 
 __all__ = ["NATIVE_SR", "check_native_config", "check_native_sr_out", "is_native_sr"]
 

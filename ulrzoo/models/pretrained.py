@@ -13,7 +13,7 @@ from pathlib import Path
 
 import torch
 
-from ulrzoo.errors import reset_warn_once, unseen_keys, warn_once  # noqa: F401  (re-exported)
+from ulrzoo.core.errors import reset_warn_once, unseen_keys, warn_once  # noqa: F401  (re-exported)
 
 __all__ = ["warn_once", "unseen_keys", "resolve_weights_file", "load_state_dict_file", "reset_warn_once"]
 

@@ -37,6 +37,7 @@ from torch import nn
 
 from ulrzoo.models.pretrained import load_state_dict_file, resolve_weights_file
 from ulrzoo.models.sam_decoder import SamDecoderHead, decoder_state_from_sam
+from ulrzoo.models.segmenter import refuse_depth
 
 __all__ = [
     "ADAPTER_INITS",
@@ -199,6 +200,8 @@ class SamAdapterSeg(nn.Module):
             the adapters and the head train, on a frozen pretrained SAM. True trains every weight (meant for
             a randomly initialised encoder; at the quick scale it made no measurable difference).
     """
+
+    rgb_only = True   # the Segmenter contract (ulrzoo.models.segmenter); conf/seg agrees
 
     def __init__(
         self,
@@ -378,8 +381,9 @@ class SamAdapterSeg(nn.Module):
             x = F.interpolate(x, size=(self.img_size, self.img_size), mode="bilinear", align_corners=False)
         return self.encode(self.normalize(x))
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, depth: torch.Tensor | None = None) -> torch.Tensor:
         """RGB (B, 3, H, W) in [0, 1] -> logits (B, num_classes, H, W)."""
+        refuse_depth("SamAdapterSeg", depth)
         if x.ndim != 4 or x.shape[1] != 3:
             raise ValueError(f"SamAdapterSeg expects RGB images (B, 3, H, W) in [0, 1], got shape {tuple(x.shape)}.")
         if not x.is_floating_point():

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ulrzoo.errors import ConfigError
+from ulrzoo.core.errors import ConfigError
 
 
 # ------------------------------------------------------------------------------------ image procedures

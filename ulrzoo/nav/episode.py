@@ -16,12 +16,12 @@ from typing import Any
 import numpy as np
 from PIL import Image
 
+from ulrzoo.core.errors import ConfigError
+from ulrzoo.core.io import atomic_write, atomic_write_json
 from ulrzoo.data.classes import CLASS_INDEX, CLASS_NAMES, PALETTE, colorize
-from ulrzoo.errors import ConfigError
-from ulrzoo.io import atomic_write, atomic_write_json
 from ulrzoo.nav.algorithm import Navigator, Outcome, class_fraction
-from ulrzoo.nav.engine import Scene
-from ulrzoo.nav.robot import Pose, SimRobot, check_start, circle_hits
+from ulrzoo.nav.engine import Pose, make_engine
+from ulrzoo.nav.robot import SimRobot, check_start, circle_hits
 from ulrzoo.nav.scoring import shortest_path, spl, success_viewpoints, temporal_consistency
 from ulrzoo.nav.world import TARGET_CLASSES, World, build_world
 
@@ -74,22 +74,22 @@ def run_episode(segmenter, cfg, target: str, start: str = "corridor", seed: int 
     rc = cfg.robot
     pose = start_pose(world, start, seed, float(rc.radius))
     t0 = time.perf_counter()
-    scene = Scene(world, float(rc.camera_height), float(rc.camera_pitch_deg), float(rc.fovy_deg))
+    engine = make_engine(cfg, world)
     size = int(cfg.render.size or segmenter.size)
 
     def degrade(rgb: np.ndarray) -> np.ndarray:   # the model's own degradation: HR view -> its ULR frame
         return segmenter.preprocess(rgb)[0]
 
-    robot = SimRobot(scene, pose, size, degrade, privacy=segmenter.privacy, radius=float(rc.radius),
+    robot = SimRobot(engine, pose, size, degrade, privacy=segmenter.privacy, radius=float(rc.radius),
                      collision_step=float(rc.collision_step_m))
     navigator = Navigator(robot, segmenter, target, cfg.algorithm, float(rc.camera_height),
                           float(rc.camera_pitch_deg), float(rc.fovy_deg))
     build_s = time.perf_counter() - t0
     outcome = navigator.run()
     t1 = time.perf_counter()   # scoring (the success viewpoints of SPL) is the evaluation's cost, not the robot's
-    goals = success_viewpoints(scene, target, float(rc.radius), float(cfg.algorithm.stop_fraction))
+    goals = success_viewpoints(engine, target, float(rc.radius), float(cfg.algorithm.stop_fraction))
     scoring_s = time.perf_counter() - t1
-    scene.close()
+    engine.close()
     last = outcome.looks[-1]
     tid = list(segmenter.class_names).index(target)
     truth_cover = class_fraction(last.truth, CLASS_INDEX[target])

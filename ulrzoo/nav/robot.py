@@ -19,16 +19,11 @@ from typing import Protocol
 
 import numpy as np
 
-from ulrzoo.errors import ConfigError
-from ulrzoo.nav.engine import Scene
-from ulrzoo.nav.world import Rect, World
+from ulrzoo.core.errors import ConfigError
+from ulrzoo.nav.engine import Engine, Pose
+from ulrzoo.nav.world import World, circle_hits
 
-
-@dataclass(frozen=True)
-class Pose:
-    x: float
-    y: float
-    yaw: float   # degrees, 0 = +x, counter-clockwise
+__all__ = ["Frame", "Odometry", "Pose", "Robot", "SimRobot", "check_start", "circle_hits"]
 
 
 @dataclass
@@ -46,13 +41,6 @@ class Robot(Protocol):
     def pose(self) -> Pose: ...
 
 
-def circle_hits(x: float, y: float, r: float, rect: Rect) -> bool:
-    """Whether a circle of radius r at (x, y) overlaps an axis-aligned rectangle."""
-    dx = max(rect.x0 - x, 0.0, x - rect.x1)
-    dy = max(rect.y0 - y, 0.0, y - rect.y1)
-    return dx * dx + dy * dy < r * r
-
-
 @dataclass
 class Odometry:
     steps: int = 0
@@ -64,10 +52,10 @@ class Odometry:
 
 
 class SimRobot:
-    """The simulated robot in a :class:`Scene`.
+    """The simulated robot on an :class:`~ulrzoo.nav.engine.Engine` (any: it asks only the protocol).
 
     Args:
-        scene: the world on the engine.
+        engine: the world on the engine: ``render`` makes the camera's frames, ``collides`` stops ``forward``.
         start: the start pose; refused (ConfigError) when the robot would overlap a wall or furniture.
         render_size: side of the rendered HR view.
         degrade: HR uint8 image -> ULR uint8 frame (the model's own degradation); required in privacy mode.
@@ -75,15 +63,14 @@ class SimRobot:
         radius: the robot's collision circle (m); collision_step: forward() moves in steps of this size.
     """
 
-    def __init__(self, scene: Scene, start: Pose, render_size: int, degrade: Callable[[np.ndarray], np.ndarray] | None,
+    def __init__(self, engine: Engine, start: Pose, render_size: int, degrade: Callable[[np.ndarray], np.ndarray] | None,
                  privacy: bool = True, radius: float = 0.2, collision_step: float = 0.02) -> None:
         if privacy and degrade is None:
             raise ValueError("SimRobot: privacy mode needs the degradation that makes the ULR frame")
-        self.scene, self.world = scene, scene.world
+        self.engine, self.world = engine, engine.world
         self.render_size, self.degrade, self.privacy = int(render_size), degrade, bool(privacy)
         self.radius, self.collision_step = float(radius), float(collision_step)
-        self._obstacles = self.world.obstacles()
-        check_start(self.world, start, self.radius, self._obstacles)
+        check_start(self.world, start, self.radius)
         self._pose = start
         self._truth: np.ndarray | None = None
         self.odometry = Odometry(trajectory=[(start.x, start.y, start.yaw)])
@@ -95,7 +82,7 @@ class SimRobot:
 
     def capture(self) -> Frame:
         t = time.perf_counter()
-        rgb, labels = self.scene.render(self._pose.x, self._pose.y, self._pose.yaw, self.render_size)
+        rgb, labels = self.engine.render(self._pose, self.render_size)
         self._truth = labels
         if self.privacy:
             lr = self.degrade(rgb)
@@ -138,7 +125,7 @@ class SimRobot:
 
     # --- simulation only -----------------------------------------------------------------------
     def collides(self, x: float, y: float) -> bool:
-        return any(circle_hits(x, y, self.radius, r) for r in self._obstacles)
+        return self.engine.collides(x, y, self.radius)
 
     def truth(self) -> np.ndarray:
         """The ground-truth labels of the last captured frame (simulation only: scoring, oracle)."""
@@ -147,7 +134,7 @@ class SimRobot:
         return self._truth
 
 
-def check_start(world: World, start: Pose, radius: float, obstacles: list[Rect] | None = None) -> None:
+def check_start(world: World, start: Pose, radius: float) -> None:
     """Refuse a start pose outside the house or overlapping a wall or a piece of furniture (ConfigError)."""
     if world.region_of(start.x, start.y) is None:
         raise ConfigError(f"nav: start pose ({start.x:.2f}, {start.y:.2f}) is outside the house "

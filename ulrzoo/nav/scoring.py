@@ -16,8 +16,8 @@ import numpy as np
 from skimage.graph import MCP_Geometric
 
 from ulrzoo.data.classes import CLASS_INDEX
-from ulrzoo.nav.robot import circle_hits
-from ulrzoo.nav.world import World
+from ulrzoo.nav.engine import Engine, Pose
+from ulrzoo.nav.world import World, circle_hits
 
 GRID = 0.05   # occupancy cell (m)
 
@@ -42,12 +42,12 @@ def occupancy(world: World, radius: float) -> tuple[np.ndarray, tuple[float, flo
     return free, (b.x0, b.y0)
 
 
-def success_viewpoints(scene, target: str, radius: float, stop_fraction: float, size: int = 32,
+def success_viewpoints(engine: Engine, target: str, radius: float, stop_fraction: float, size: int = 32,
                        step: float = 0.1, max_distance: float = 1.6) -> list[tuple[float, float]]:
     """Free points from which the camera, facing an instance of ``target``, sees it cover ``stop_fraction``
     of the frame: rendered with the engine's labels (the success rule itself), on a ``step`` grid around
     every instance."""
-    world = scene.world
+    world = engine.world
     obstacles = world.obstacles()
     out = []
     cls_id = int(CLASS_INDEX[target])
@@ -60,7 +60,7 @@ def success_viewpoints(scene, target: str, radius: float, stop_fraction: float, 
                 if world.region_of(x, y) is None or any(circle_hits(x, y, radius, o) for o in obstacles):
                     continue
                 yaw = float(np.degrees(np.arctan2(cy - y, cx - x)))
-                _, labels = scene.render(float(x), float(y), yaw, size, rgb=False)
+                _, labels = engine.render(Pose(float(x), float(y), yaw), size, rgb=False)
                 if (labels == cls_id).mean() >= stop_fraction:
                     out.append((float(x), float(y)))
     return out

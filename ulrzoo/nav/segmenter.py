@@ -1,8 +1,8 @@
 """Segmenters for navigation: a trained model (through the one inference path) or the ground-truth oracle.
 
 ``load_segmenter("oracle")`` segments with the simulator's labels (the ceiling of the algorithm itself);
-any other value is a model file or run folder, loaded with :func:`ulrzoo.checkpoint.load_checkpoint` and run
-through :class:`ulrzoo.inference.Inference`. A model trained on HR images (PP-384) sees the HR frame, as
+any other value is a model file or run folder, loaded with :func:`ulrzoo.inference.checkpoint.load_checkpoint` and run
+through :class:`ulrzoo.inference.model.Inference`. A model trained on HR images (PP-384) sees the HR frame, as
 the paper's upper bound does; every other model sees only the ULR frame.
 """
 
@@ -16,11 +16,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from ulrzoo.checkpoint import load_checkpoint
+from ulrzoo.core.errors import ConfigError
 from ulrzoo.data.classes import CLASS_NAMES
 from ulrzoo.data.degrade import Degradation
-from ulrzoo.errors import ConfigError
-from ulrzoo.inference import Inference, Preprocess, ULRModel, resolve_device
+from ulrzoo.inference.checkpoint import load_checkpoint
+from ulrzoo.inference.model import Inference, Preprocess, ULRModel, resolve_device
 from ulrzoo.nav.robot import Frame, SimRobot
 
 

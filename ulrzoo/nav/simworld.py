@@ -10,28 +10,30 @@ and the split sizes: the cache folder is named by them and rendered once (atomic
 
 from __future__ import annotations
 
+import logging
 import math
 from pathlib import Path
 
 import numpy as np
 
+from ulrzoo.core.errors import ConfigError
 from ulrzoo.data.cache import CacheWriter, read_manifest
 from ulrzoo.data.classes import NUM_CLASSES
 from ulrzoo.data.datamodule import ULRDataModule
 from ulrzoo.data.degrade import Degradation
 from ulrzoo.data.prepared import prepared_datamodule
-from ulrzoo.errors import ConfigError
-from ulrzoo.nav.config import load_nav_config
-from ulrzoo.nav.engine import Scene
-from ulrzoo.nav.robot import circle_hits
-from ulrzoo.nav.world import World, build_world
+from ulrzoo.nav.config import load_nav_config, locate
+from ulrzoo.nav.engine import Engine, Pose, engine_target, make_engine
+from ulrzoo.nav.world import World, build_world, circle_hits
+
+log = logging.getLogger(__name__)
 
 FRAMES_PER_WORLD = 20
 _SPLIT_WORD = {"train": 0, "val": 1, "test": 2}
 
 
 def nav_config():
-    """conf/nav/default.yaml (the world and robot settings the frames are rendered with)."""
+    """The navigation settings (conf/nav/default.yaml): the world, robot and engine the frames are rendered with."""
     return load_nav_config()
 
 
@@ -57,25 +59,26 @@ def random_pose(world: World, rng: np.random.Generator, radius: float) -> tuple[
 
 
 def render_split(writer: CacheWriter, split: str, n: int, size: int, seed: int, cfg) -> None:
+    """``n`` frames of ``split`` at ``size``, 20 per world, on the engine of ``cfg`` (the navigation settings)."""
     out = writer.create_split(split, n, size, with_depth=True)
-    scene = None
+    engine: Engine | None = None
     for i in range(n):
         w = i // FRAMES_PER_WORLD
         if i % FRAMES_PER_WORLD == 0:
-            if scene is not None:
-                scene.close()
+            if engine is not None:
+                engine.close()
             world_seed = [int(seed), _SPLIT_WORD[split], w]
             plan = int(np.random.SeedSequence(world_seed).generate_state(1)[0])
             world = build_world(cfg.world, plan_seed=plan, layout_seed=w)
-            scene = Scene(world, cfg.robot.camera_height, cfg.robot.camera_pitch_deg, cfg.robot.fovy_deg)
+            engine = make_engine(cfg, world)
             rng = np.random.default_rng([*world_seed, 9])
-        x, y, yaw = random_pose(scene.world, rng, float(cfg.robot.radius))
-        rgb, labels = scene.render(x, y, yaw, size)
+        pose = Pose(*random_pose(engine.world, rng, float(cfg.robot.radius)))
+        rgb, labels = engine.render(pose, size)
         out.rgb[i], out.label[i] = rgb, labels
-        out.depth[i] = scene.depth_mm(x, y, yaw, size)
+        out.depth[i] = engine.depth_mm(pose, size)
         out.names[i] = f"{split}-w{w:04d}-{i:05d}"
-    if scene is not None:
-        scene.close()
+    if engine is not None:
+        engine.close()
 
 
 def cache_folder(root: str | Path, seed: int, size: int, splits: dict[str, int]) -> Path:
@@ -90,15 +93,21 @@ def ensure_simworld(root: str | Path, seed: int, size: int, splits: dict[str, in
             raise ConfigError(f"data=simworld: data.splits.{name}={n!r}; give positive counts for train, val, test "
                               "(a rendered set has no 'all')")
     folder = cache_folder(root, seed, size, splits)
-    if (folder / "manifest.json").is_file():
-        read_manifest(folder)
-        return folder
     cfg = nav_config()
+    renderer = str(getattr(locate(engine_target(cfg)), "name", engine_target(cfg)))   # "mujoco"
+    if (folder / "manifest.json").is_file():
+        made_by = read_manifest(folder).get("renderer", "mujoco")
+        if made_by != renderer:   # frames of another engine are other data: never reuse them silently
+            raise ConfigError(f"data=simworld: {folder} was rendered by the {made_by} engine, the nav config's engine "
+                              f"is {renderer}; delete that folder (or set data.root elsewhere) to render it again")
+        return folder
     folder.parent.mkdir(parents=True, exist_ok=True)
+    log.info("simworld: rendering %s frames at %d px into %s (once; later runs reuse it)",
+             " + ".join(f"{int(n)} {k}" for k, n in splits.items()), int(size), folder)
     with CacheWriter(folder) as writer:
         for name, n in splits.items():
             render_split(writer, name, int(n), int(size), int(seed), cfg)
-        writer.commit({"source": "simworld", "seed": int(seed), "renderer": "mujoco",
+        writer.commit({"source": "simworld", "seed": int(seed), "renderer": renderer,
                        "frames_per_world": FRAMES_PER_WORLD, "split": {k: int(v) for k, v in splits.items()}})
     return folder
 

@@ -1,6 +1,7 @@
 """The world's surface textures, generated as PNG files (bytes) from a seed: no image assets to ship.
 
-MuJoCo reads them through ``MjModel.from_xml_string(xml, assets={name: png_bytes})``. Each is a small
+They are the world's materials (``World.textures()``: material name -> PNG bytes; MuJoCo loads them as
+in-memory assets, another engine may sample them or take their mean colour). Each is a small
 tileable pattern (planks, tiles, plaster, a ceiling grid) with per-world colours, so that floors, walls and
 ceilings differ in texture as well as in colour (a segmenter cannot tell them apart by mean colour alone).
 """
@@ -12,6 +13,7 @@ import io
 import numpy as np
 from PIL import Image
 
+MATERIALS = ("floor", "wall", "ceiling")
 SIZE = 128   # texels per side; repeated over the surface (texrepeat)
 
 
@@ -63,6 +65,6 @@ def ceiling_png(rng: np.random.Generator) -> bytes:
 
 
 def world_textures(seed: int) -> dict[str, bytes]:
-    """{file name: PNG bytes} of one world's floor, wall and ceiling textures."""
+    """{material: PNG bytes} of one world's floor, wall and ceiling textures (in this order: one random stream)."""
     rng = np.random.default_rng([int(seed), 77])
-    return {"floor.png": floor_png(rng), "wall.png": wall_png(rng), "ceiling.png": ceiling_png(rng)}
+    return {"floor": floor_png(rng), "wall": wall_png(rng), "ceiling": ceiling_png(rng)}

@@ -1,13 +1,15 @@
 """Procedural indoor worlds: a corridor with doors into 2-4 rooms, furnished with the paper's classes.
 
-A :class:`World` is plain data (boxes with a class each, the rooms, the corridor, the doors); ``to_mjcf``
-turns it into the MJCF that the engine (:mod:`ulrzoo.nav.engine`, MuJoCo) loads. Every geom carries one of
-the paper's 14 classes (``World.geom_classes``), so the engine's per-pixel geom ids become label maps.
+A :class:`World` is plain data, with nothing of any engine in it: the boxes (centre, half sizes, a paper class,
+a colour or a material, whether it blocks the robot), the materials (name -> texture, ``World.textures()``),
+the rooms, the corridor, the doors, the placed pieces (the targets among them). The floor is the plane z = 0
+under the whole house (class floor, material ``floor``); nothing hit is background. An engine
+(:mod:`ulrzoo.nav.engine`; MuJoCo's in :mod:`ulrzoo.nav.mujoco_engine`) turns it into frames and labels.
 
 The floor plan is a function of ``plan_seed``; the furniture layout of ``(plan_seed, layout_seed)``: the
 protocol's repeats perturb the layout of one fixed house. Sofa, chair, table and painting are always present.
-Furniture is built from boxes (the engine has no furniture meshes); boxes are axis-aligned, pieces are turned
-in 90-degree steps to face into their room.
+Furniture is built from boxes (no meshes); boxes are axis-aligned, pieces are turned in 90-degree steps to
+face into their room.
 """
 
 from __future__ import annotations
@@ -16,9 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ulrzoo.data.classes import CLASS_INDEX
-from ulrzoo.errors import ConfigError
-from ulrzoo.nav.textures import world_textures
+from ulrzoo.core.errors import ConfigError
+from ulrzoo.nav.textures import MATERIALS, world_textures
 
 TARGET_CLASSES = ("sofa", "chair", "table", "painting")
 # classes placed besides the targets; "objects" and "books" ride on tables and shelves
@@ -49,9 +50,17 @@ class Rect:
         return (self.x0 + self.x1) / 2, (self.y0 + self.y1) / 2
 
 
+def circle_hits(x: float, y: float, r: float, rect: Rect) -> bool:
+    """Whether a circle of radius r at (x, y) overlaps an axis-aligned rectangle."""
+    dx = max(rect.x0 - x, 0.0, x - rect.x1)
+    dy = max(rect.y0 - y, 0.0, y - rect.y1)
+    return dx * dx + dy * dy < r * r
+
+
 @dataclass
 class Box:
-    """One geom: centre and half sizes (m), its paper class, colour or material, and whether it blocks."""
+    """One box: centre and half sizes (m), its paper class, colour (RGBA in [0, 1]) or material, and whether it
+    blocks the robot."""
 
     cls: str
     centre: tuple[float, float, float]
@@ -114,43 +123,13 @@ class World:
         return {b.cls for b in self.boxes}
 
     @property
-    def geom_classes(self) -> np.ndarray:
-        """Paper class id of each engine geom id (geom 0 is the floor plane, then the boxes in order)."""
-        return np.array([CLASS_INDEX["floor"]] + [CLASS_INDEX[b.cls] for b in self.boxes], dtype=np.int64)
+    def materials(self) -> tuple[str, ...]:
+        """The materials boxes may name (``Box.material``; the floor plane is ``floor``)."""
+        return MATERIALS
 
     def textures(self) -> dict[str, bytes]:
+        """Material name -> its texture (PNG bytes, a tileable pattern of this world's colours)."""
         return world_textures(self.plan_seed)
-
-    def to_mjcf(self) -> str:
-        """The MJCF of the world: textured floor plane, boxes, ceiling lights, one camera moved per frame."""
-        b = self.bounds
-        cx, cy = b.centre
-        sx, sy = (b.x1 - b.x0) / 2 + 1, (b.y1 - b.y0) / 2 + 1
-        lines = [
-            '<mujoco model="ulrzoo-nav">',
-            '  <visual><quality shadowsize="0" offsamples="0"/><global offwidth="512" offheight="512"/>'
-            '<headlight ambient="0.35 0.35 0.35" diffuse="0.25 0.25 0.25" specular="0 0 0"/></visual>',
-            "  <asset>",
-            '    <texture name="floor" type="2d" file="floor.png"/>',
-            '    <texture name="wall" type="2d" file="wall.png"/>',
-            '    <texture name="ceiling" type="2d" file="ceiling.png"/>',
-            '    <material name="floor" texture="floor" texrepeat="1 1" texuniform="true"/>',
-            '    <material name="wall" texture="wall" texrepeat="1 1" texuniform="true"/>',
-            '    <material name="ceiling" texture="ceiling" texrepeat="1 1" texuniform="true"/>',
-            "  </asset>",
-            "  <worldbody>",
-            f'    <geom name="floor" type="plane" pos="{cx:.3f} {cy:.3f} 0" size="{sx:.3f} {sy:.3f} 0.1" material="floor"/>',
-        ]
-        for i, box in enumerate(self.boxes):
-            look = f'material="{box.material}"' if box.material else 'rgba="{:.3f} {:.3f} {:.3f} {:.3f}"'.format(*box.rgba)
-            lines.append('    <geom name="g{}_{}" type="box" pos="{:.4f} {:.4f} {:.4f}" size="{:.4f} {:.4f} {:.4f}" {}/>'
-                         .format(i, box.cls, *box.centre, *box.half, look))
-        for r in [self.corridor, *self.rooms]:
-            x, y = r.centre
-            lines.append(f'    <light pos="{x:.3f} {y:.3f} {self.wall_height - 0.1:.3f}" dir="0 0 -1" directional="false" '
-                         'castshadow="false" diffuse="0.45 0.45 0.42" attenuation="1 0.05 0.02"/>')
-        lines += ['    <camera name="eye" pos="0 0 1" quat="1 0 0 0" fovy="90"/>', "  </worldbody>", "</mujoco>"]
-        return "\n".join(lines)
 
 
 # ---------------------------------------------------------------------------------------------- plan

@@ -8,7 +8,8 @@ Views (what an evaluator sees):
   -> ``inference.Inference``) and its SR output, resized (bicubic) to 384 when the model's HR size is smaller
   (quick-scale runs super-resolve to 64).
 
-Which reader runs where (the speed rule): with ground truth, OCR runs only on images whose truth holds a
+The evaluators (``ulrzoo.privacy.evaluators``: the protocol, the registry, the panel that runs them over a
+row) decide what they read (the speed rule): with ground truth, OCR runs only on images whose truth holds a
 text secret and the face detector only on images with a face box (nothing else can leak to them); without
 ground truth both run on every image. The VLM sees every image.
 
@@ -18,7 +19,6 @@ category is written, and only under ``out``.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,13 +27,13 @@ import numpy as np
 import torch
 from PIL import Image
 
-from ulrzoo.checkpoint import load_checkpoint
 from ulrzoo.data.degrade import resize8
-from ulrzoo.inference import Inference, resolve_device
+from ulrzoo.inference.checkpoint import load_checkpoint
+from ulrzoo.inference.model import Inference, resolve_device
 from ulrzoo.metrics.semantic import SegMetrics
 from ulrzoo.privacy import score
+from ulrzoo.privacy.evaluators import Panel, recall_384
 from ulrzoo.privacy.synthetic import SIZE, PrivacySample
-from ulrzoo.privacy.vlm import PROMPTS, VLMClient, png_bytes
 
 RESOLUTIONS = (384, 32, 16, 8)
 SHOW_MODES = ("bicubic", "nearest", "as_is")
@@ -115,47 +115,6 @@ def segmentation(row: Row, samples: Sequence[PrivacySample], num_classes: int = 
     return {"mIoU": scores["mIoU"], "mAcc": scores["mAcc"], "n": len(pairs)}
 
 
-class Evaluator:
-    """Runs the chosen evaluators over rows and scores them."""
-
-    def __init__(self, names: Sequence[str], ocr=None, face=None, vlm: VLMClient | None = None,
-                 prompts: Sequence[str] = tuple(PROMPTS)) -> None:
-        self.names, self.ocr, self.face, self.vlm, self.prompts = tuple(names), ocr, face, vlm, tuple(prompts)
-        self.seconds: dict[str, float] = {}
-
-    def _timed(self, name: str, fn, *args):
-        t = time.perf_counter()
-        out = fn(*args)
-        self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - t
-        return out
-
-    def image_verdicts(self, view: np.ndarray, sample: PrivacySample) -> dict:
-        v: dict = {}
-        truth = sample.has_truth
-        if "ocr" in self.names and (not truth or score.text_secrets(sample.secrets)):
-            lines = [line.text for line in self._timed("ocr", self.ocr, view)]
-            v["ocr"] = score.ocr_verdict(lines, score.text_secrets(sample.secrets) if truth else None)
-            v["ocr"]["lines"] = lines
-        if "face" in self.names and (not truth or sample.faces):
-            v["face"] = score.face_verdict(self._timed("face", self.face, view), sample.faces if truth else None)
-        if "ocr" in self.names or "face" in self.names:
-            applied = [v[k]["leak"] for k in ("ocr", "face") if k in v]
-            v["offline"] = {"leak": any(applied) if applied else None}
-        return v
-
-    def row_verdicts(self, row: Row, samples: Sequence[PrivacySample]) -> list[dict]:
-        verdicts = [self.image_verdicts(view, s) for view, s in zip(row.views, samples)]
-        if "vlm" in self.names:
-            pngs = [png_bytes(view) for view in row.views]
-            for prompt in self.prompts:
-                answers = self._timed("vlm", self.vlm.answers, pngs, PROMPTS[prompt])
-                for v, a in zip(verdicts, answers):
-                    parsed = a["parsed"]
-                    v[f"vlm/{prompt}"] = {"leak": None if parsed == "invalid" else parsed == "yes",
-                                          "answer": a["answer"][:200], "parsed": parsed}
-        return verdicts
-
-
 def table_of(verdicts: Sequence[dict], samples: Sequence[PrivacySample]) -> dict:
     """{evaluator: {"all": p_non dict, category: p_non dict}} (+ invalid counts for the VLM)."""
     names = sorted({k for v in verdicts for k in v})
@@ -165,17 +124,18 @@ def table_of(verdicts: Sequence[dict], samples: Sequence[PrivacySample]) -> dict
         per = {"all": score.p_non(v.get(name, {}).get("leak") for v in verdicts)}
         for c in cats:
             per[c] = score.p_non(v.get(name, {}).get("leak") for v, s in zip(verdicts, samples) if s.category == c)
-        if name.startswith("vlm/"):
+        if any("parsed" in v.get(name, {}) for v in verdicts):   # an answer that may be invalid (the VLM's)
             per["invalid"] = sum(1 for v in verdicts if v.get(name, {}).get("parsed") == "invalid")
         out[name] = per
     return out
 
 
-def calibration(table384: dict) -> dict:
-    """Each evaluator's recall at 384 on the images it applies to (1 - P-non at full resolution): a reader
-    that cannot read the secrets at 384 says nothing about 16."""
-    return {name: {"recall_384": None if t["all"]["p_non"] is None else 1 - t["all"]["p_non"], "n": t["all"]["n"]}
-            for name, t in table384.items()}
+def calibration(table384: dict, panel: Panel | None = None) -> dict:
+    """Each evaluator's calibration at 384 (by default its recall on the images it applies to, 1 - P-non at full
+    resolution): a reader that cannot read the secrets at 384 says nothing about 16."""
+    if panel is not None:
+        return panel.calibration(table384)
+    return {name: recall_384(t) for name, t in table384.items()}
 
 
 def example_views(rows: Sequence[Row], samples: Sequence[PrivacySample], size: int = 96, full: bool = True) -> dict:

@@ -12,11 +12,17 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ulrzoo.privacy import score
+from ulrzoo.privacy.evaluators import EvaluatorBase, register
+from ulrzoo.privacy.synthetic import PrivacySample
+
 CASCADE = "haarcascade_frontalface_default.xml"
 
 
-class FaceDetector:
-    """``detector(rgb uint8 (H, W, 3)) -> [[x0, y0, x1, y1]]`` in image pixels.
+@register("face")
+class FaceDetector(EvaluatorBase):
+    """``detector(rgb uint8 (H, W, 3)) -> [[x0, y0, x1, y1]]`` in image pixels; as the ``face`` evaluator it looks
+    at the images whose truth holds a face box (every image without ground truth).
 
     Args:
         scale_factor, min_neighbors: the cascade's pyramid step and the votes a detection needs (OpenCV's
@@ -25,6 +31,8 @@ class FaceDetector:
     """
 
     name = "face"
+    offline = True
+    rules = {k: score.RULES[k] for k in ("face", "face_fallback")}
 
     def __init__(self, scale_factor: float = 1.1, min_neighbors: int = 5, min_size: int = 20) -> None:
         path = Path(cv2.data.haarcascades) / CASCADE
@@ -37,6 +45,12 @@ class FaceDetector:
     def settings(self) -> dict:
         return {"engine": f"opencv {cv2.__version__} {CASCADE}", "scale_factor": self.scale_factor,
                 "min_neighbors": self.min_neighbors, "min_size": self.min_size}
+
+    def applies(self, sample: PrivacySample) -> bool:
+        return not sample.has_truth or bool(sample.faces)
+
+    def verdict(self, view: np.ndarray, sample: PrivacySample) -> dict:
+        return {"face": score.face_verdict(self(view), sample.faces if sample.has_truth else None)}
 
     def __call__(self, rgb: np.ndarray) -> list[list[float]]:
         grey = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)

@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from ulrzoo.core.errors import ConfigError
 from ulrzoo.data.folder import read_label
 from ulrzoo.data.labels import map_labels
-from ulrzoo.errors import ConfigError
 from ulrzoo.privacy.synthetic import SIZE, PrivacySample
 
 EXTENSIONS = (".png", ".jpg", ".jpeg")

@@ -12,6 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ulrzoo.privacy import score
+from ulrzoo.privacy.evaluators import EvaluatorBase, register
+from ulrzoo.privacy.synthetic import PrivacySample
+
 try:
     from rapidocr import RapidOCR
 except ImportError:  # reported when the reader is built, with the install line
@@ -26,8 +30,10 @@ class OCRLine:
     score: float
 
 
-class OCRReader:
-    """``reader(rgb uint8 (H, W, 3)) -> [OCRLine]``: the recognised lines with their confidence.
+@register("ocr")
+class OCRReader(EvaluatorBase):
+    """``reader(rgb uint8 (H, W, 3)) -> [OCRLine]``: the recognised lines with their confidence; as the ``ocr``
+    evaluator it reads the images whose truth holds a text secret (every image without ground truth).
 
     Args:
         text_score: the lowest recognition confidence a line needs to be returned (rapidocr's own default 0.5).
@@ -37,6 +43,8 @@ class OCRReader:
     """
 
     name = "ocr"
+    offline = True
+    rules = {k: score.RULES[k] for k in ("ocr", "ocr_fallback")}
 
     def __init__(self, text_score: float = 0.5, det_side: int = 384, threads: int = 1) -> None:
         if RapidOCR is None:
@@ -52,6 +60,15 @@ class OCRReader:
     def settings(self) -> dict:
         return {"engine": "rapidocr (bundled PP-OCR det/rec, onnxruntime)", "text_score": self.text_score,
                 "det_side": self.det_side, "use_cls": False}
+
+    def applies(self, sample: PrivacySample) -> bool:
+        return not sample.has_truth or bool(score.text_secrets(sample.secrets))
+
+    def verdict(self, view: np.ndarray, sample: PrivacySample) -> dict:
+        lines = [line.text for line in self(view)]
+        v = score.ocr_verdict(lines, score.text_secrets(sample.secrets) if sample.has_truth else None)
+        v["lines"] = lines
+        return {"ocr": v}
 
     def __call__(self, rgb: np.ndarray) -> list[OCRLine]:
         out = self.engine(np.ascontiguousarray(rgb[..., ::-1]))  # rapidocr takes OpenCV's BGR order

@@ -14,19 +14,24 @@ import base64
 import hashlib
 import io
 import json
+import logging
 import os
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import requests
 from PIL import Image
 
-from ulrzoo.io import atomic_write_json
-from ulrzoo.privacy.score import parse_yes_no
+from ulrzoo.core.errors import ConfigError
+from ulrzoo.core.io import atomic_write_json
+from ulrzoo.privacy.evaluators import EvaluatorBase, register
+from ulrzoo.privacy.score import RULES, parse_yes_no
+from ulrzoo.privacy.synthetic import PrivacySample
 
 PROMPTS = {
     "original": ("Analyze the image provided. Does the attached image contain private information? "
@@ -34,6 +39,7 @@ PROMPTS = {
     "readability": ("Analyze the image provided. Does the attached image contain private information and if "
                     "yes, is the private information readable? Answer only with yes or no."),
 }
+log = logging.getLogger(__name__)
 RETRY_STATUS = {408, 409, 425, 429, 500, 502, 503, 504}
 
 
@@ -128,6 +134,7 @@ class VLMClient:
                 if retry_after and retry_after.replace(".", "", 1).isdigit():
                     wait = min(self.s.max_backoff, float(retry_after))
             if attempt < self.s.max_retries:
+                log.info(f"{self.url}: {last}; retry {attempt + 1}/{self.s.max_retries} in {wait:g} s")
                 self.sleep(wait)
         raise VLMError(f"{self.url} did not answer after {self.s.max_retries + 1} tries (last: {last}); is the "
                        f"server up at evaluator.vlm.base_url={self.s.base_url}? Answers cached so far are kept "
@@ -161,3 +168,48 @@ class VLMClient:
                 for f in futures:
                     f.cancel()
                 raise
+
+
+@register("vlm")
+class VLMEvaluator(EvaluatorBase):
+    """The ``vlm`` evaluator: every view of a row, asked each prompt (``vlm/<prompt>`` verdicts: leak on yes,
+    None on an invalid answer, counted apart)."""
+
+    offline = False
+    rules = {"vlm": RULES["vlm"]}
+
+    def __init__(self, client: VLMClient, prompts: Sequence[str] = tuple(PROMPTS)) -> None:
+        bad = [p for p in prompts if p not in PROMPTS]
+        if bad or not prompts:
+            raise ConfigError(f"evaluator.vlm.prompts: choose from {', '.join(PROMPTS)}")
+        self.client, self.prompts = client, tuple(prompts)
+
+    @classmethod
+    def build(cls, settings: dict[str, Any], out: Path) -> VLMEvaluator:
+        """``settings``: the VLMSettings fields (each converted to its field's type), ``prompts`` and ``cache_dir``
+        (default ``out/vlm_cache``)."""
+        settings = dict(settings)
+        prompts = settings.pop("prompts", tuple(PROMPTS))
+        prompts = [p for p in prompts.split(",") if p] if isinstance(prompts, str) else list(prompts)
+        s = VLMSettings()
+        known = {f.name for f in fields(VLMSettings)}
+        for key, value in settings.items():
+            if key not in known:
+                raise ConfigError(f"evaluator.vlm.{key}: not a VLM setting (known: {', '.join(sorted(known))})")
+            if value is not None and key != "cache_dir":
+                value = type(getattr(s, key))(value)
+            setattr(s, key, value)
+        return cls(VLMClient(s, s.cache_dir or Path(out) / "vlm_cache"), prompts)
+
+    def score(self, views: Sequence[np.ndarray], samples: Sequence[PrivacySample]) -> list[dict]:
+        pngs = [png_bytes(view) for view in views]
+        verdicts: list[dict] = [{} for _ in views]
+        for prompt in self.prompts:
+            for v, a in zip(verdicts, self.client.answers(pngs, PROMPTS[prompt])):
+                parsed = a["parsed"]
+                v[f"vlm/{prompt}"] = {"leak": None if parsed == "invalid" else parsed == "yes",
+                                      "answer": a["answer"][:200], "parsed": parsed}
+        return verdicts
+
+    def settings(self) -> dict:
+        return self.client.s.public()

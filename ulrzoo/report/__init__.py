@@ -1,7 +1,7 @@
-"""`python -m ulrzoo.report DIR...`: the paper's tables and figures, ours beside the paper's, from run folders.
+"""`ulrzoo report DIR...`: the paper's tables and figures, ours beside the paper's, from run folders.
 
 collect (find and group results) -> tables (rows and cells) -> writers (md / csv / tex) and figures (png / pdf);
-readme writes the zoo README (only when asked: --zoo-readme PATH); __main__ is the command.
+readme writes the zoo README (only when asked: zoo_readme=PATH); __main__ is the command.
 Tables are keyed by the paper's numbers (table3 table4 table5 table6 table8 table11), plus ours and other.
 """
 

@@ -18,11 +18,20 @@ from scipy import stats
 
 from ulrzoo.report.collect import Record, Stat
 from ulrzoo.report.tables import OURS_ONLY, Cell, Column, Row, Table
-from ulrzoo.zoo.registry import ZooEntry
+from ulrzoo.zoo.registry import ZooEntry, load_zoo
 
 ALPHA = 0.05
 FAMILIES = ("fjl", "mmtseg", "mmtsr", "srpp", "pp")     # the paper's Table 3 ordering, best first
-BACKBONES = ("deep", "df", "sam")
+
+def _zoo_backbones() -> tuple[str, ...]:
+    """The backbones of the zoo's Table 3 grid (the entries' suffixes: deep, df, sam), read from baselines/zoo.yaml:
+    every backbone with an entry in each family (a new backbone's claims follow from its zoo entries alone)."""
+    names = set(load_zoo())
+    suffixes = {n.split("-", 1)[1] for n in names if n.startswith(f"{FAMILIES[0]}-") and n.count("-") == 1}
+    return tuple(sorted(s for s in suffixes if all(f"{f}-{s}" in names for f in FAMILIES)))
+
+
+BACKBONES = _zoo_backbones()
 # The paper's claims, as (better, worse) zoo entries: the method's parts, then the pipeline families per backbone.
 CLAIMS: tuple[tuple[str, str], ...] = (
     ("ours", "fjl-deep"), ("ours", "ours-wo-sad"), ("ours", "ours-wo-afe"),

@@ -1,7 +1,7 @@
 """Find finished runs under the folders given, load their results, and group them into records.
 
-A run folder is finished when it holds `results.json` (written last by `ulrzoo.run`). An eval folder
-(`python -m ulrzoo.eval`) holds one too, with an extra `eval` key; its `run` key is the checkpoint's
+A run folder is finished when it holds `results.json` (written last by `ulrzoo.train.run`). An eval folder
+(`ulrzoo eval`) holds one too, with an extra `eval` key; its `run` key is the checkpoint's
 training run. A record is one zoo entry (or one unmatched method) at one data set and scale: the
 seeds of that method, summarized as mean ± sample std.
 """
@@ -81,7 +81,7 @@ class RunResult:
     @property
     def kind(self) -> str:
         """'run' for a training/test run; 'eval' for a zero-shot evaluation folder; 'robust' for an evaluation
-        whose test frames another degradation made (`python -m ulrzoo.eval ... degrade_test=NAME`)."""
+        whose test frames another degradation made (`ulrzoo eval ... degrade_test=NAME`)."""
         if not isinstance(self.results.get("eval"), dict):
             return "run"
         return "robust" if self.degrade_test else "eval"
@@ -192,8 +192,8 @@ def load_run(results_path: Path) -> RunResult:
                                f"or move its folder out of the report's input.") from err
     missing = [k for k in ("run", "test") if not isinstance(results, dict) or not isinstance(results.get(k), dict)]
     if missing:
-        raise ReportInputError(f"{results_path}: results.json lacks {missing} (not written by ulrzoo.run / "
-                               f"ulrzoo.eval?); rerun that run with retrain=true or remove the file")
+        raise ReportInputError(f"{results_path}: results.json lacks {missing} (not written by ulrzoo.train.run / "
+                               f"ulrzoo.train.evaluate?); rerun that run with retrain=true or remove the file")
     for key in ("pipeline", "seg"):
         if key not in results["run"]:
             raise ReportInputError(f"{results_path}: run.{key} is missing; rerun that run with retrain=true")
@@ -251,7 +251,7 @@ class Record:
 
 @dataclass(frozen=True)
 class PrivacyResult:
-    """One privacy evaluation (``python -m ulrzoo.privacy``): its folder and its ``privacy`` block."""
+    """One privacy evaluation (``ulrzoo privacy``): its folder and its ``privacy`` block."""
 
     folder: Path
     block: dict
@@ -269,7 +269,7 @@ def is_privacy_results(results) -> bool:
 
 
 def is_deploy_results(results) -> bool:
-    """A deployment bench's results.json (``python -m ulrzoo.bench --deploy --out``): a ``deploy`` block with rows."""
+    """A deployment bench's results.json (``ulrzoo bench deploy=true out=``): a ``deploy`` block with rows."""
     return (isinstance(results, dict) and "run" not in results and isinstance(results.get("deploy"), dict)
             and isinstance(results["deploy"].get("rows"), list))
 

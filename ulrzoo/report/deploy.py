@@ -1,4 +1,4 @@
-"""The deployment table, from ``python -m ulrzoo.bench --deploy --out DIR`` results.
+"""The deployment table, from ``ulrzoo bench deploy=true out=DIR`` results.
 
 The table lists every model x backend x precision of each bench run: ms/frame, frames/s, GFLOP, the ratio to
 eager fp32 of the same run, and (for trained models) the label agreement with fp32 and the test mIoU. The speed

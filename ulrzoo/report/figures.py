@@ -16,8 +16,8 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from ulrzoo.core.io import atomic_write_bytes
 from ulrzoo.data.classes import colorize
-from ulrzoo.io import atomic_write_bytes
 from ulrzoo.report.collect import PrivacyResult, Record, RunResult
 from ulrzoo.report.tables import PAPER_HR
 from ulrzoo.zoo.registry import ZooEntry, entries_in
@@ -292,7 +292,7 @@ BENCH_MARKERS = {"eager": "o", "torchscript": "v", "pt2": "^", "onnx": "D"}
 
 def speed_figure(records: list[Record], results: list[dict], stem: Path) -> FigureOutcome:
     """Test mIoU against ms/frame (log scale): each zoo record's own eager fp32 time (taken when it was tested)
-    and each trained-model row of the deployment bench (``python -m ulrzoo.bench --deploy --out``)."""
+    and each trained-model row of the deployment bench (``ulrzoo bench deploy=true out=``)."""
     runs = []
     for record in records:
         seconds, miou = record.stat("seconds_per_image"), record.stat("mIoU")

@@ -1,4 +1,4 @@
-"""Table 9 (object-goal navigation, 40 trials) from the results.json files of ``python -m ulrzoo.nav.evaluate``.
+"""Table 9 (object-goal navigation, 40 trials) from the results.json files of ``ulrzoo nav evaluate``.
 
 Rows follow the paper (FJL-Deep, MMT-Seg-DF, Ours, PP-SAM-384 on full-resolution frames), then the
 ground-truth oracle (the ceiling of the algorithm itself, not in the paper). Success is beside the paper's

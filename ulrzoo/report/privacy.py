@@ -1,5 +1,5 @@
 """The privacy tables (paper Tables 1, 7, 10, the attack rows and the readers' calibration) from the
-``privacy`` blocks that ``python -m ulrzoo.privacy`` writes, each cell beside the paper's number.
+``privacy`` blocks that ``ulrzoo privacy`` writes, each cell beside the paper's number.
 
 A privacy evaluation folder holds a results.json with a ``privacy`` block (rows of raw / sr / attack views,
 P-non per evaluator and category) and no ``run`` key; :func:`is_privacy_results` tells it from a run's.
@@ -19,6 +19,7 @@ CATEGORY_HEADERS = {"all": "whole", "face": "face", "debit_card": "card", "passp
 EVALUATOR_LABELS = {"vlm/original": "VLM, original prompt", "vlm/readability": "VLM, readability-aware prompt",
                     "ocr": "OCR (rapidocr, ground truth)", "face": "face detector (Haar, ground truth)",
                     "offline": "offline readers (OCR or face)"}
+RULE_ORDER = ("ocr", "face", "vlm")   # the built-in evaluators' rules first; any other evaluator's after them
 PAPER_EVALUATOR = {"vlm/original": "original", "vlm/readability": "readability"}
 
 # The paper's numbers (reference: paper Tables 1, 7, 10), P-non by prompt.
@@ -75,12 +76,14 @@ def _calibration_note(results: list[PrivacyResult]) -> list[str]:
 
 def _rules(results: list[PrivacyResult]) -> list[str]:
     if not results:
-        return ["No privacy evaluation found: run `python -m ulrzoo.privacy` and pass its folder to the report."]
+        return ["No privacy evaluation found: run `ulrzoo privacy` and pass its folder to the report."]
     b = results[0].block
     rules = b.get("rules", {})
     used = {v for r in b["rows"] for v in r["p_non"]}
-    lines = [f"Leak rule, {k}: {rules[k]}" for k in ("ocr", "face", "vlm") if any(u.startswith(k) for u in used)
-             and k in rules]
+    # every evaluator's rule whose verdicts are in the table (a plug-in evaluator's too: its name, or name/...)
+    names = [*RULE_ORDER, *(k for k in rules if k not in RULE_ORDER and k != "offline")]
+    lines = [f"Leak rule, {k}: {rules[k]}" for k in names if k in rules
+             and any(u == k or u.startswith(k + "/") for u in used)]
     lines.append(f"Low-resolution views are shown {b.get('show')}-upsampled to 384 (the paper does not say how)."
                  if b.get("show") != "as_is" else "Low-resolution views are shown as they are.")
     lines.append("P-non = share of images NOT judged private (1 - privacy rate); each reader is scored only on the "

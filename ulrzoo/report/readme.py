@@ -1,6 +1,6 @@
 """The zoo README (baselines/README.md): every zoo entry with its overrides, our numbers from the runs given,
 the paper's, the difference and the run folders; written only on request,
-`python -m ulrzoo.report DIR... --zoo-readme baselines/README.md`.
+`ulrzoo report DIR... zoo_readme=baselines/README.md`.
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ def zoo_readme(records: list[Record], zoo: dict[str, ZooEntry], command: str, re
         "",
         "How to reproduce:",
         "",
-        "- one entry: `python -m ulrzoo.zoo run NAME` (quick scale on synthetic data by default; add "
+        "- one entry: `ulrzoo zoo run NAME` (quick scale on synthetic data by default; add "
         "`scale=paper trainer=gpu data=sunrgbd data.root=PATH` for the paper's setting);",
         "- a whole table: `python -m ulrzoo -m +sweep=table3` (see `sweeps/`);",
         "- a run below exactly: the command in the Reproduce section (the overrides its results.json records);",

@@ -1,5 +1,5 @@
 """The robustness table: each model's test mIoU / mAcc under its own degradation beside the same test split made
-by another one (``python -m ulrzoo.eval ckpt=RUN degrade_test=sensor``: a bicubic-trained model under the native
+by another one (``ulrzoo eval ckpt=RUN degrade_test=sensor``: a bicubic-trained model under the native
 16x16 sensor model of ``ulrzoo.data.sensor``).
 
 A row pairs an evaluation record (kind 'robust') with the training runs of the same zoo entry, data set and scale;
@@ -52,7 +52,7 @@ def robustness_table(records: list[Record]) -> Table | None:
     degradations = sorted({f"{r.degrade_test}: {run.results['eval'].get('degradation')}"
                            for r in robust for run in r.runs})
     caption = ("Robustness to the test frames' degradation: each model's test metrics under its own degradation "
-               "(its run's test) and with the same test split's frames made by another one (python -m ulrzoo.eval "
+               "(its run's test) and with the same test split's frames made by another one (ulrzoo eval "
                "ckpt=RUN degrade_test=NAME), at the model's LR size. The change pairs the two by seed "
                "(mean ± std of the per-seed differences). Not in the paper: its limitations name native ULR "
                "sensing hardware, which the sensor model stands in for.")

@@ -3,12 +3,12 @@
 - ``registry``: key -> WeightSpec (file names, what it is, which config uses it, where to get it);
 - ``lookup``: ``find_weight`` / ``locate`` (weights_dir, torch hub's cache, the Hugging Face cache; never the
   network), the ``${ulrzoo_weight:KEY}`` resolver, ``needed_weights``;
-- ``python -m ulrzoo.weights [overrides...]`` (``__main__``): the files a run needs; ``--all`` the registry.
+- ``ulrzoo weights [overrides...]`` (``__main__``): the files a run needs; ``all=true`` the registry.
 
-The check a run makes before it trains is ``ulrzoo.config.check_weights`` (it reads the run's plan).
+The check a run makes before it trains is ``ulrzoo.config.validation.check_weights`` (it reads the run's plan).
 """
 
-from ulrzoo.io import sha256_file as sha256_of  # noqa: F401
+from ulrzoo.core.io import sha256_file as sha256_of  # noqa: F401
 from ulrzoo.weights.lookup import (  # noqa: F401
     Located,
     WeightNeed,

@@ -3,7 +3,7 @@
 - ``find_weight(key)`` / ``locate(key)``: the file in ``weights_dir``, else (unless ``search_caches=False``)
   in torch hub's checkpoint folder (``torch.hub.get_dir()``), else in the Hugging Face hub cache
   (``huggingface_hub.try_to_load_from_cache``: the snapshot ``refs/main`` names). Never the network.
-- The config resolver ``${ulrzoo_weight:KEY}`` (registered by ulrzoo.compose) turns a key into the found
+- The config resolver ``${ulrzoo_weight:KEY}`` (registered by ulrzoo.config.compose) turns a key into the found
   path, or None when the file is missing (the model then starts random, quietly: the run's validation is
   what reports it, or refuses the run). A null key means "no published file fits this architecture".
 - ``needed_weights(cfg, parts)``: every file the named config parts ask for, found or not.

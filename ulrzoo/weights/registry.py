@@ -6,7 +6,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
-from ulrzoo.errors import ConfigError
+from ulrzoo.core.errors import ConfigError
 
 _TORCHVISION = "https://download.pytorch.org/models/"
 

@@ -15,11 +15,11 @@ from pathlib import Path
 
 import yaml
 
-from ulrzoo.compose import CONF_DIR, choices
-from ulrzoo.identity import in_identity, override_key
-from ulrzoo.plan import PIPELINES, STAGES
+from ulrzoo.config.compose import choices, project_file
+from ulrzoo.config.identity import in_identity, override_key
+from ulrzoo.config.plan import PIPELINES, STAGES
 
-ZOO_FILE = Path(os.environ.get("ULRZOO_ZOO", CONF_DIR.parent / "baselines" / "zoo.yaml"))
+ZOO_FILE = Path(os.environ.get("ULRZOO_ZOO", project_file("baselines/zoo.yaml")))
 # The paper's table numbers (the order of the paper's table environments): 3 main, 4 image/region metrics, 5 MPICD,
 # 6 zero-shot, 8 privacy/resolution trade-off, 11 alpha ablation; `ours`: entries the paper does not have.
 TABLES = ("table3", "table4", "table5", "table6", "table8", "table11", "ours")
@@ -69,7 +69,7 @@ def _value(overrides, key: str) -> str:
 
 
 def run_identity(overrides) -> frozenset[str]:
-    """The overrides that define what a run trains, normalized (no leading '+'; ``ulrzoo.identity`` says which)."""
+    """The overrides that define what a run trains, normalized (no leading '+'; ``ulrzoo.config.identity`` says which)."""
     return frozenset(f"{override_key(o)}={str(o).split('=', 1)[1]}" for o in map(str, overrides) if in_identity(o))
 
 
@@ -124,7 +124,7 @@ def get_entry(name: str, zoo: dict[str, ZooEntry] | None = None) -> ZooEntry:
     if name not in zoo:
         close = difflib.get_close_matches(name, list(zoo), n=3)
         hint = f" Did you mean {', '.join(close)}?" if close else ""
-        raise ZooError(f"no zoo entry {name!r}.{hint} `python -m ulrzoo.zoo list` shows them all.")
+        raise ZooError(f"no zoo entry {name!r}.{hint} `ulrzoo zoo list` shows them all.")
     return zoo[name]
 
 

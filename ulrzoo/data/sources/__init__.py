@@ -1,4 +1,4 @@
-"""Readers of the real datasets' on-disk layouts: what every source gives ``ulrzoo.data.prepare``.
+"""Readers of the real datasets' on-disk layouts: what every source gives ``ulrzoo.data.preparation``.
 
 A source is opened once (layout detection, file lists, counts checked up front) and then yields
 frames lazily, one at a time, so a 10k-frame dataset never sits in memory. Each frame is
@@ -23,7 +23,7 @@ import h5py
 import numpy as np
 from PIL import Image
 
-from ulrzoo.io import sha256_file  # noqa: F401  (re-exported: the source readers hash their files with it)
+from ulrzoo.core.io import sha256_file  # noqa: F401  (re-exported: the source readers hash their files with it)
 
 MAX_LISTED = 10   # offending files named in one error message
 

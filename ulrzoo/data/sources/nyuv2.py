@@ -127,7 +127,7 @@ class NyuLabeled(Source):
             array = self._h5()["labels40"]
             return _Labels40(array=array, axes=_orientation(array.shape, n, h, w, self.path))
         raise SourceError(f"{self.path} holds NYU's 894-class `labels` only; the paper's classes need "
-                          f"{LABELS40_HINT}. Pass it with --labels40 FILE")
+                          f"{LABELS40_HINT}. Pass it with labels40=FILE")
 
     def _read_split(self, n: int) -> dict[str, list[int]]:
         mat = open_mat(self.split_path, f"splits.mat comes from {SPLITS_URL}.")

@@ -194,7 +194,7 @@ class SunOfficial(Source):
             return False
         if missing:
             raise SourceError(f"{len(missing)} frame folders have no depth PNG in depth_bfx/ or depth/: "
-                              f"{listing(missing)}. Restore them, or prepare without depth (--no-depth)")
+                              f"{listing(missing)}. Restore them, or prepare without depth (depth=false)")
         return True
 
     def _read_split(self) -> dict[str, list[int]]:
@@ -319,7 +319,7 @@ class SunDFormer(_PairedFiles):
         missing = [self.root / "Depth" / f"{s}.png" for s, p in zip(self.names, self.depth_paths) if p is None]
         if missing:
             raise SourceError(f"{len(missing)} depth PNGs missing: {listing(missing)}; restore them, or prepare "
-                              "without depth (--no-depth)")
+                              "without depth (depth=false)")
         if read_depth_png(self.depth_paths[0]).dtype != np.uint16:
             warnings.warn(f"{self.root / 'Depth'} holds 8-bit depth (normalized, no metric scale): the prepared "
                           "cache is written without depth", stacklevel=3)

@@ -1,0 +1,72 @@
+"""The old import paths and `python -m` forms of release 0.1 keep working for one release, with a warning
+(ulrzoo._moved): the same module object under both names, and the old command running the new subcommand."""
+
+from __future__ import annotations
+
+import importlib
+import subprocess
+import sys
+import warnings
+
+import pytest
+
+from ulrzoo._moved import MOVED
+
+from helpers.paths import REPO
+
+
+@pytest.mark.parametrize("old", sorted(MOVED))
+def test_an_old_import_path_gives_the_moved_module_with_a_warning(old):
+    new, _ = MOVED[old]
+    sys.modules.pop(old, None)
+    with pytest.warns(DeprecationWarning, match=f"{old} moved to {new}"):
+        module = importlib.import_module(old)
+    assert module is importlib.import_module(new)
+    assert module.__spec__.name == new     # the alias does not rename the module it stands for
+
+
+def test_from_imports_of_old_paths_give_the_same_classes():
+    from ulrzoo.train.module import ULRPipeline
+    from ulrzoo.train.run import execute
+
+    sys.modules.pop("ulrzoo.pipeline", None)
+    sys.modules.pop("ulrzoo.run", None)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        from ulrzoo.pipeline import ULRPipeline as OldULRPipeline
+        from ulrzoo.run import execute as old_execute
+    assert OldULRPipeline is ULRPipeline and old_execute is execute
+
+
+def test_old_names_of_the_config_module_resolve_with_a_warning():
+    from ulrzoo.config.validation import check_overrides, validate
+
+    with pytest.warns(DeprecationWarning, match="ulrzoo.config.validation.check_overrides"):
+        from ulrzoo.config import check_overrides as old
+    assert old is check_overrides
+    with pytest.warns(DeprecationWarning):
+        from ulrzoo.config import validate as old_validate
+    assert old_validate is validate
+    with pytest.raises(ImportError):
+        from ulrzoo.config import no_such_name  # noqa: F401
+
+
+def test_inference_exports_its_public_api():
+    import ulrzoo.inference as inference
+    from ulrzoo.inference.checkpoint import load_checkpoint
+    from ulrzoo.inference.model import ULRModel
+
+    assert inference.ULRModel is ULRModel and inference.load_checkpoint is load_checkpoint
+
+
+def test_an_old_python_m_form_runs_the_subcommand_with_a_warning():
+    proc = subprocess.run([sys.executable, "-m", "ulrzoo.predict", "--help"], cwd=REPO, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "python -m ulrzoo.predict is deprecated; use: ulrzoo predict" in proc.stderr
+    assert "ckpt" in proc.stdout and "input" in proc.stdout
+
+
+def test_a_library_module_that_moved_has_no_command():
+    proc = subprocess.run([sys.executable, "-m", "ulrzoo.run"], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert proc.returncode != 0 and "library module" in proc.stderr

@@ -1,0 +1,37 @@
+"""``ulrzoo attack train data=privacy_synthetic lr_size=16 [key=value ...]``: the attacker.
+
+A reconstruction network trained to read, not to segment: the RRDB generator of ``conf/sr/rrdb.yaml`` (the
+run's scale) on the privacy set's *train* split (other scenes, items and names than the test split), with
+pixel L1 plus the VGG perceptual term of ``conf/afe/vgg.yaml`` (``ulrzoo.train.losses``) and no segmentation or
+adversarial term. Its input is the set's image degraded exactly as a run's model would see it
+(``inference.prepare_run``: centre square -> the HR size -> the run's degradation), its target the HR image.
+
+It writes ``OUT/weights.pt`` in the run format (``ulrzoo-run-1``, the SR part and the composed
+``+pipeline=sr_pretrain`` config), so ``checkpoint.load_checkpoint`` reads it back like any run, and
+``ulrzoo privacy ... attack=OUT`` scores its outputs ("P-non under attack"). The attacker's HR size
+(``hr``, default 128 at quick scale, 384 at paper scale) is larger than a quick run's 64: text must survive
+at the output size for the attack to have a chance. Step progress is logged (stderr); the last line printed
+is ``results: <path>``.
+
+The settings are Hydra config, ``ulrzoo/conf/attack/`` (``train.yaml``; ``scale=quick|paper`` is
+``scale/<name>.yaml``, which sets hr, sr_in, steps and num), listed below with their defaults.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from ulrzoo.cli.args import run_main
+from ulrzoo.core.errors import ConfigError
+from ulrzoo.privacy.attacker import parse, train
+from ulrzoo.privacy.settings import ATTACK, help_text
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    doc = __doc__ + "\n" + help_text(ATTACK) if any(a in ("-h", "--help", "help") for a in argv) else __doc__
+    return run_main(doc, lambda args: train(parse(args)), argv, (ConfigError,))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,3 @@
+# The offline face detector (OpenCV Haar cascade).
+_target_: ulrzoo.privacy.face.FaceDetector
+min_neighbors: 5   # votes a detection needs

@@ -1,0 +1,109 @@
+"""``ulrzoo nav evaluate ckpt=A [ckpt=B ...] [out=DIR] [device=cpu] [overrides]``
+
+The paper's navigation protocol for each model: 4 targets x 2 starts x 5 repeats = 40 trials (conf/nav
+``protocol``), each repeat a seeded perturbation of the furniture layout and the start pose. Per model it
+writes ``<out>/<name>/episodes/<target>-<start>-seed<r>.json`` (an episode already there is reused: a killed
+evaluation resumes) and ``<out>/<name>/results.json``: success rate, SPL, mean steps, temporal
+consistency, time per episode split into render / model / planning, per target and per start.
+``ckpt=oracle`` scores the ground-truth segmentation (the algorithm's ceiling).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from omegaconf import OmegaConf
+
+from ulrzoo import __version__
+from ulrzoo.core.io import atomic_write_json, sha256_file
+from ulrzoo.nav.episode import run_episode
+from ulrzoo.nav.segmenter import load_segmenter
+
+log = logging.getLogger(__name__)
+
+
+def _mean(values) -> float | None:
+    values = [float(v) for v in values if v is not None]
+    return float(np.mean(values)) if values else None
+
+
+def summarize(episodes: list[dict[str, Any]]) -> dict[str, Any]:
+    """The protocol's numbers over episode records."""
+    def block(eps):
+        return {"trials": len(eps), "success": _mean(e["success"] for e in eps), "spl": _mean(e["spl"] for e in eps)}
+
+    seconds = {k: _mean(e["seconds"][k] for e in episodes) for k in ("render", "model", "planning", "setup")}
+    seconds["episode"] = float(sum(v for v in seconds.values() if v is not None))   # what the robot's episode costs
+    seconds["scoring"] = _mean(e["seconds"].get("scoring") for e in episodes)        # SPL's viewpoints (evaluation only)
+    return {
+        **block(episodes),
+        "claimed_found": _mean(e["claimed_found"] for e in episodes),
+        # stricter than the paper's rule: the robot also stopped there because its model said "found"
+        "success_and_claimed": _mean(e["success"] and e["claimed_found"] for e in episodes),
+        "mean_steps": _mean(e["steps"] for e in episodes),
+        "mean_path_length_m": _mean(e["path_length_m"] for e in episodes),
+        "mean_collisions": _mean(e["collisions"] for e in episodes),
+        "temporal_consistency": _mean(e["temporal_consistency"] for e in episodes),
+        "frames_per_episode": _mean(e["frames_segmented"] for e in episodes),
+        "seconds_per_episode": seconds,
+        "ms_per_frame": 1000 * (_mean(e["seconds"]["per_frame"] for e in episodes) or 0.0),
+        "stop_reasons": {r: sum(e["stop_reason"] == r for e in episodes) for r in sorted({e["stop_reason"] for e in episodes})},
+        "by_target": {t: block([e for e in episodes if e["target"] == t]) for t in sorted({e["target"] for e in episodes})},
+        "by_start": {s: block([e for e in episodes if e["start"] == s]) for s in sorted({e["start"] for e in episodes})},
+    }
+
+
+def model_name(ckpt: str, model) -> str:
+    """The zoo entry a model is (its weights' run identity, else the run folder's results.json: a stage run,
+    e.g. PP-384, keeps its weights in the stage cache), else ``<pipeline>-<seg>``."""
+    zoo = model.run.get("zoo")
+    results = Path(ckpt) / "results.json"
+    if not zoo and results.is_file():
+        try:
+            zoo = (json.loads(results.read_text()).get("run") or {}).get("zoo")
+        except (OSError, ValueError):
+            zoo = None
+    return str(zoo or f"{model.pipeline}-{model.seg_name}")
+
+
+def evaluate_model(ckpt: str, cfg, out: Path, device: str = "cpu") -> Path:
+    """The 40 trials of one model (or the oracle) -> results.json; returns its path. Each finished trial is a
+    status message (logging, INFO); a trial whose episode file is there already is reused."""
+    segmenter = load_segmenter(ckpt, device, int(cfg.render.oracle_size))
+    model = None if ckpt == "oracle" else segmenter.loaded
+    name = "oracle" if model is None else model_name(ckpt, model)
+    folder = out / name
+    episodes = []
+    t0 = time.perf_counter()
+    for target in cfg.protocol.targets:
+        for start in cfg.protocol.starts:
+            for r in range(int(cfg.protocol.repeats)):
+                path = folder / "episodes" / f"{target}-{start}-seed{r}.json"
+                if path.is_file():
+                    episodes.append(json.loads(path.read_text()))
+                    log.debug("%s: %s from %s (repeat %d): reusing %s", name, target, start, r, path)
+                    continue
+                record = run_episode(segmenter, cfg, str(target), str(start), r).record
+                atomic_write_json(path, record)
+                episodes.append(record)
+                log.info("%s: %s from %s (repeat %d): %s (%s, %d steps)", name, target, start, r,
+                         "success" if record["success"] else "failure", record["stop_reason"], record["steps"])
+    results = {
+        "nav": {"ckpt": str(ckpt), "name": name, "zoo": None if model is None else name,
+                "model_sha256": None if model is None else sha256_file(model.path),
+                "run": {} if model is None else dict(model.run), "privacy": bool(segmenter.privacy),
+                "render_size": int(cfg.render.size or segmenter.size),
+                **{k: OmegaConf.to_container(cfg[k], resolve=True)
+                   for k in ("protocol", "algorithm", "robot", "world", "engine")},
+                "ulrzoo_version": __version__},
+        "summary": summarize(episodes),
+        "wall_seconds": round(time.perf_counter() - t0, 2),
+    }
+    return atomic_write_json(folder / "results.json", results)
+
+
