@@ -8,6 +8,6 @@ The rooms (docs/ARCHITECTURE.md): ``config`` (compose, validate, plan, stages) -
 
 from ulrzoo import _moved
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 _moved.install()   # old import paths (ulrzoo.run, ulrzoo.pipeline, ...) for one release

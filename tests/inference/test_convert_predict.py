@@ -292,3 +292,37 @@ def test_cli_usage_error_exit_status_in_a_subprocess():
 def test_cli_missing_input_is_a_clear_error(tiny_ckpt, tmp_path, capsys):
     assert predict_main([f"ckpt={tiny_ckpt}", f"input={tmp_path / 'none.png'}", f"out={tmp_path}"]) == 1
     assert "input not found" in capsys.readouterr().err
+
+
+def test_16_bit_pngs_are_scaled_to_8_bits_not_clipped(tiny_ckpt, tmp_path, capsys):
+    """A native 16x16 frame is used as it is, so its ULR input (save_lr) shows the 8-bit values predict read."""
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 65536, (16, 16, 3), dtype=np.uint16)
+    rgb[0, :4] = [[0, 200, 383], [65280, 32767, 65535], [257, 128, 129], [1000, 30000, 60000]]
+    grey = rng.integers(0, 65536, (16, 16), dtype=np.uint16)
+    folder = tmp_path / "in"
+    folder.mkdir()
+    assert cv2.imwrite(str(folder / "rgb.png"), rgb[..., ::-1]) and cv2.imwrite(str(folder / "grey.png"), grey)
+    out = tmp_path / "out"
+    assert predict_main([f"ckpt={tiny_ckpt}", f"input={folder}", f"out={out}", "save_lr=true"]) == 0, \
+        capsys.readouterr().err
+    got = np.array(Image.open(out / "rgb_lr.png"))
+    want = np.rint(rgb * (255 / 65535)).astype(np.uint8)
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(got[0, :4], [[0, 1, 1], [254, 127, 255], [1, 0, 1], [4, 117, 233]])
+    np.testing.assert_array_equal(np.array(Image.open(out / "grey_lr.png")),
+                                  np.repeat(np.rint(grey * (255 / 65535)).astype(np.uint8)[..., None], 3, axis=2))
+
+
+def test_threads_and_an_onnx_ckpt_are_named_in_the_users_words(tiny_ckpt, tmp_path, capsys):
+    image = tmp_path / "a.png"
+    Image.fromarray(np.zeros((16, 16, 3), np.uint8)).save(image)
+    assert predict_main([f"ckpt={tiny_ckpt}", f"input={image}", f"out={tmp_path / 'o'}", "threads=-1"]) == 2
+    err = capsys.readouterr().err
+    assert "error: argument threads: must be an integer >= 0, got '-1'" in err and "set_num_threads" not in err
+    onnx = tmp_path / "model.onnx"
+    onnx.write_bytes(b"\x08\x08\x12\x07pytorch")   # the head of an exported graph
+    assert predict_main([f"ckpt={onnx}", f"input={image}", f"out={tmp_path / 'o'}"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is an exported ONNX graph" in err[0], err
+    assert "backend=onnx" in err[0] and "onnxruntime" in err[0] and "re-export" not in err[0]

@@ -22,7 +22,7 @@ TINY = ["world.rooms=[1,1]", "world.extra_furniture=[1,2]", "protocol.world_seed
 def test_the_settings_are_the_nav_group_of_the_package_tree_composed_with_hydra():
     assert NAV_CONFIG == CONF_DIR / "nav" / "default.yaml"
     cfg = load_nav_config()
-    assert list(cfg) == ["engine", "algorithm", "robot", "world", "render", "protocol"]
+    assert list(cfg) == ["engine", "algorithm", "robot", "world", "render", "protocol", "paths"]
     assert cfg.engine._target_ == "ulrzoo.nav.mujoco_engine.MujocoEngine" and OmegaConf.is_struct(cfg)
     # the documented command lines (docs/NAV.md), in Hydra's grammar
     cfg = load_nav_config(["algorithm.max_steps=300", "protocol.repeats=1", "render.size=32", "robot.radius=0.25",

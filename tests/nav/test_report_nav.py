@@ -30,3 +30,33 @@ def test_table9_puts_the_papers_numbers_beside_ours(tmp_path):
     assert rows["Oracle (ground-truth segmentation)"].cells["seconds_per_episode"].ours.mean == 5.0
     assert "Table 9" in to_markdown(table)
     assert nav_tables([tmp_path / "run"]) == []
+
+
+def test_table9_says_how_many_trials_ran_and_of_which_protocol(tmp_path):
+    """Not "over 1 trials (4 targets x 2 starts x 5 repeats)" when one trial of protocol.repeats=1 ran; an
+    evaluation with no trial is no row (it showed as n=1 over 0 trials)."""
+    one = results("ours", 1.0, "ours")
+    one["nav"]["protocol"] = {"targets": ["table"], "starts": ["room"], "repeats": 1}
+    one["summary"]["trials"] = 1
+    cut = results("oracle", 1.0)
+    cut["nav"]["protocol"] = {"targets": ["sofa", "chair", "table", "painting"], "starts": ["corridor", "room"],
+                              "repeats": 5}
+    cut["summary"]["trials"] = 3
+    empty = results("fjl-deep", 0.0, "fjl-deep")
+    empty["summary"] = {"trials": 0, "success": None}
+    for name, raw in [("ours", one), ("oracle", cut), ("empty", empty)]:
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "results.json").write_text(json.dumps(raw))
+    [table] = nav_tables([tmp_path])
+    over = table.caption.split("success rate over ")[1].split(". Paper:")[0].split("; ")
+    assert sorted(over) == ["1 trial (1 target x 1 start x 1 repeat)", "3 of 40 trials (4 targets x 2 starts x 5 repeats)",
+                            "the paper: 40 trials, 4 targets x 2 starts x 5 repeats"]
+    rows = {r.label: r for r in table.rows}
+    assert rows["Ours"].cells["trials"].ours.mean == 1
+    assert rows["Oracle (ground-truth segmentation)"].cells["trials"].ours.mean == 3
+    assert rows["FJL-Deep"].n == 0 and any("no trial ran" in n and "empty" in n for n in table.notes)
+    full = results("ours", 0.5, "ours")
+    full["nav"]["protocol"] = cut["nav"]["protocol"]
+    (tmp_path / "ours" / "results.json").write_text(json.dumps(full))
+    [table] = nav_tables([tmp_path / "ours"])
+    assert "success rate over 40 trials (4 targets x 2 starts x 5 repeats). Paper:" in table.caption

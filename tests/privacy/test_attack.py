@@ -42,3 +42,47 @@ def test_attack_trains_and_writes_a_loadable_checkpoint(tmp_path, capsys, monkey
 def test_bad_usage():
     assert main(["fit"]) == 2
     assert main(["train", "data=privacy_folder"]) == 2
+
+
+@pytest.mark.parametrize("args, says", [
+    (["lr_size=abc"], "lr_size=abc: expected an integer >= 1"),
+    (["lr_size=1.5"], "lr_size=1.5: expected an integer >= 1"),   # was read as 1
+    (["batch=0"], "batch=0: expected an integer >= 1"),           # was a NonFiniteLossError: "Lower the learning rate"
+    (["steps=0"], "steps=0: expected an integer >= 1"),           # was an untrained attacker, exit 0
+    (["num=-3"], "num=-3: expected an integer >= 1"),
+    (["lr=abc"], "lr=abc: expected a number > 0"),
+    (["l1=0", "percep=0"], "l1=0 percep=0: the attacker needs a loss term"),
+    (["hr=100", "sr_in=32"], "hr=100 sr_in=32: hr must be sr_in times a power of two"),
+])
+def test_bad_settings_are_one_line_exit_2_before_anything_runs(tmp_path, capsys, args, says):
+    out = tmp_path / "att"
+    assert main(["train", *args, f"out={out}"]) == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(err) == 1 and err[0].startswith(f"error: {says}"), err
+    assert not out.exists()
+
+
+def test_a_read_only_out_is_refused_before_training(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("")   # a folder below a file cannot be made (root ignores permission bits)
+    assert main(["train", "steps=1", f"out={blocker / 'att'}"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"error: out={blocker / 'att'}: {blocker} is not a folder"), err
+
+
+def test_the_default_out_follows_ulrzoo_output_and_paths_output_dir(tmp_path, monkeypatch, capsys):
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    monkeypatch.chdir(cwd)
+    monkeypatch.setenv("ULRZOO_WEIGHTS", str(tmp_path / "no-weights"))
+    monkeypatch.setenv("ULRZOO_OUTPUT", str(tmp_path / "env-out"))
+    tiny = ["train", "lr_size=8", "steps=1", "num=2", "hr=64", "sr_in=16", "crop=32", "percep=0"]
+    assert main(tiny) == 0
+    assert (tmp_path / "env-out" / "privacy" / "attack-lr8-quick" / "weights.pt").is_file()
+    assert main([*tiny, f"paths.output_dir={tmp_path / 'set'}"]) == 0
+    assert (tmp_path / "set" / "privacy" / "attack-lr8-quick" / "results.json").is_file()
+    assert list(cwd.iterdir()) == []   # nothing in the working directory
+    capsys.readouterr()
+    assert main(["train", "--help"]) == 0
+    shown = capsys.readouterr().out
+    assert "outputs/privacy/attack-lr16-quick" in shown and "paths.output_dir=" in shown

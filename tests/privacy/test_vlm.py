@@ -121,27 +121,29 @@ def test_killed_run_resumes_from_cache_without_repeats(server_factory, tmp_path)
         client(srv, tmp_path, max_in_flight=1, max_retries=1).answers(imgs, "p")
     cached = sorted((tmp_path / "cache").rglob("*.json"))
     assert len(cached) == 2
-    # Second run against a healthy endpoint: only the two unanswered images are sent.
-    srv2 = server_factory(lambda body, n: (200, chat("no"), None, 0))
-    c = client(srv2, tmp_path, max_in_flight=2)
+    # Second run, the same endpoint healthy again: only the two unanswered images are sent.
+    sent = len(srv.requests)
+    srv.script = lambda body, n: (200, chat("no"), None, 0)
+    c = client(srv, tmp_path, max_in_flight=2)
     out = c.answers(imgs, "p")
     assert [a["parsed"] for a in out] == ["yes", "yes", "no", "no"]
-    assert len(srv2.requests) == 2 and c.cached == 2
+    assert len(srv.requests) - sent == 2 and c.cached == 2
     # A third run sends nothing at all.
-    srv3 = server_factory(lambda body, n: (500, {}, None, 0))
-    assert [a["parsed"] for a in client(srv3, tmp_path).answers(imgs, "p")] == ["yes", "yes", "no", "no"]
-    assert srv3.requests == []
+    sent = len(srv.requests)
+    srv.script = lambda body, n: (500, {}, None, 0)
+    assert [a["parsed"] for a in client(srv, tmp_path).answers(imgs, "p")] == ["yes", "yes", "no", "no"]
+    assert len(srv.requests) == sent
 
 
 def test_refused_model_and_endpoint_down_keep_the_cache(server_factory, tmp_path):
-    ok = server_factory(lambda body, n: (200, chat("no"), None, 0))
-    client(ok, tmp_path).answers(images(1), "p")
-    refuse = server_factory(lambda body, n: (404, {"error": {"message": "model 'test-vlm' not found"}}, None, 0))
+    srv = server_factory(lambda body, n: (200, chat("no"), None, 0))
+    client(srv, tmp_path).answers(images(1), "p")
+    srv.script = lambda body, n: (404, {"error": {"message": "model 'test-vlm' not found"}}, None, 0)
     with pytest.raises(VLMError, match=r"HTTP 404.*not found.*evaluator.vlm.model='test-vlm'"):
-        client(refuse, tmp_path).answers(images(2), "p")
-    assert len(refuse.requests) == 1            # a refusal is final: no retries
-    port = refuse.httpd.server_port
-    refuse.close()
+        client(srv, tmp_path, max_in_flight=1).answers(images(2), "p")
+    assert len(srv.requests) == 2               # the cached image is not sent; a refusal is final: no retries
+    port = srv.httpd.server_port
+    srv.close()
     down = VLMClient(VLMSettings(base_url=f"http://127.0.0.1:{port}/v1", model="test-vlm", backoff=0.0,
                                  max_retries=1), tmp_path / "cache", sleep=lambda s: None)
     with pytest.raises(VLMError, match="cannot connect.*is the server up"):

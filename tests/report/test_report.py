@@ -492,3 +492,71 @@ def test_a_zoo_file_with_the_old_table_keys_fails_naming_the_new_key(tmp_path, z
                                                r"\(Table 6 reports mIoU, mAcc; it belongs under table5\)"):
         check_paper_numbers(load_zoo(), {"table6": {"GT RGB": {"MPICD": 0.2524}}})
     check_paper_numbers(load_zoo(), paper_references())  # the committed zoo file passes
+
+
+# --- issue 26: the zoo README's hand-written text, where the report writes by default, a folder it cannot write --
+
+
+def test_the_zoo_readme_keeps_its_hand_written_text_outside_the_markers(tmp_path, zoo_copy):
+    runs = tmp_path / "runs"
+    fake_run(runs / "a", "pp", "deeplab", zoo="pp-deep", mIoU=0.4321)
+    committed = zoo_copy["copy"].read_text()   # the committed README: hand paragraphs, then one marked part
+    assert committed.count("<!-- generated:begin -->") == committed.count("<!-- generated:end -->") == 1
+    head, tail = committed.split("<!-- generated:begin -->")[0], committed.split("<!-- generated:end -->")[1]
+    assert "**This table:**" in head and "**Older quick results:**" in head   # the hand-written paragraphs
+    rc, _, err = run_report(runs, f"out={tmp_path / 'rep'}", f"zoo_readme={zoo_copy['copy']}")
+    assert rc == 0, err
+    text = zoo_copy["copy"].read_text()
+    assert text.startswith(head) and text.endswith(tail)   # byte for byte
+    inside = text[len(head):len(text) - len(tail)]
+    assert "| `pp-deep` |" in inside and "0.4321" in inside and "**This table:**" not in inside
+    assert "0.4321" not in committed
+
+    new = tmp_path / "new" / "README.md"   # a new file: the title, then the marked part
+    assert run_report(runs, f"out={tmp_path / 'rep'}", f"zoo_readme={new}")[0] == 0
+    assert new.read_text().startswith("# The baseline zoo\n\n<!-- generated:begin -->\n")
+    assert new.read_text().endswith("<!-- generated:end -->\n")
+
+
+def test_a_readme_without_markers_is_refused_and_nothing_is_written(tmp_path):
+    runs = tmp_path / "runs"
+    fake_run(runs / "a", "pp", "deeplab", zoo="pp-deep")
+    mine = tmp_path / "README.md"
+    mine.write_text("# My zoo\n\nHand-written notes that must survive.\n")
+    out = tmp_path / "rep"
+    rc, stdout, err = run_report(runs, f"out={out}", f"zoo_readme={mine}")
+    assert rc == 2 and stdout == "" and len(err.strip().splitlines()) == 1, err
+    assert f"zoo_readme={mine}" in err and "<!-- generated:begin -->" in err
+    assert mine.read_text() == "# My zoo\n\nHand-written notes that must survive.\n" and not out.exists()
+
+
+def test_the_default_out_is_under_ulrzoo_output_or_paths_output_dir(tmp_path, monkeypatch):
+    runs = tmp_path / "runs"
+    fake_run(runs / "a", "pp", "deeplab", zoo="pp-deep")
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    monkeypatch.chdir(cwd)
+    monkeypatch.setenv("ULRZOO_OUTPUT", str(tmp_path / "env"))
+    rc, stdout, err = run_report(runs)
+    assert rc == 0, err
+    assert (tmp_path / "env" / "reports" / "latest" / "report.md").is_file()
+    assert str(tmp_path / "env" / "reports" / "latest" / "report.md") in stdout.split()
+    assert run_report(runs, f"paths.output_dir={tmp_path / 'set'}")[0] == 0
+    assert (tmp_path / "set" / "reports" / "latest" / "tables" / "table3.md").is_file()
+    monkeypatch.delenv("ULRZOO_OUTPUT")
+    assert run_report(runs)[0] == 0 and (cwd / "outputs" / "reports" / "latest" / "report.md").is_file()
+    assert sorted(p.name for p in cwd.iterdir()) == ["outputs"]   # no reports/ in the working directory
+
+
+def test_an_out_that_cannot_be_written_is_one_line_and_nothing_is_half_written(tmp_path):
+    runs = tmp_path / "runs"
+    fake_run(runs / "a", "pp", "deeplab", zoo="pp-deep")
+    blocker = tmp_path / "file"
+    blocker.write_text("")   # a folder below a file cannot be made (root ignores permission bits)
+    rc, stdout, err = run_report(runs, f"out={blocker / 'rep'}")
+    assert rc == 2 and stdout == "" and err.strip().splitlines() == [
+        f"error: out={blocker / 'rep'}: cannot write there ({blocker} is not a folder); nothing was written: "
+        "choose another out="]
+    out = tmp_path / "rep"
+    rc, stdout, err = run_report(runs, f"out={out}", f"zoo_readme={blocker / 'README.md'}")
+    assert rc == 2 and "zoo_readme=" in err and len(err.strip().splitlines()) == 1 and not out.exists()

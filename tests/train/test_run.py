@@ -194,7 +194,29 @@ def test_a_stage_run_by_name_goes_through_the_stage_cache(tmp_path, caplog, tiny
     assert pp["stages"]["seg"]["status"] == "reused" and pp["stages"]["seg"]["key"] == shown["stage"]["key"]
     assert "reusing" in caplog.text   # the stage cache says so (logging: Hydra's job log and console)
 
-    cfg, over = tiny_cfg("hr_seg", "deeplab", tmp_path, "pipeline.max_epochs=3")
+    cfg, over = tiny_cfg("hr_seg", "deeplab", tmp_path, "disc=rgb")   # a part the stage never builds
     over = [o for o in over if not o.startswith("disc.")]
-    with pytest.raises(ConfigError, match="pipeline.max_epochs=3.*scale.epochs.hr_seg"):
+    with pytest.raises(ConfigError, match="disc=rgb.*scale.epochs.hr_seg"):
         main(cfg, over, tmp_path / "runs" / "other")
+
+
+def test_the_l1_only_sr_pretraining_of_fidelity_md_runs_with_its_weights(tmp_path, tiny_cfg):
+    """docs/FIDELITY.md's L1-only phase, `+pipeline=sr_pretrain +seg=deeplab pipeline.weights.l1=1.0
+    pipeline.weights.percep=0 pipeline.weights.adv=0`: a stage run by name takes its own recipe's settings
+    (they are in its cache key), so the cached stage is trained with them, under a key of its own."""
+    from omegaconf import OmegaConf
+
+    from ulrzoo.config.plan import Plan, stage_key, stage_overrides
+    from ulrzoo.config.validation import compose
+    from ulrzoo.train.run import main
+
+    l1_only = ["pipeline.weights.l1=1.0", "pipeline.weights.percep=0", "pipeline.weights.adv=0"]
+    cfg, over = tiny_cfg("sr_pretrain", "deeplab", tmp_path, *l1_only)
+    shown = main(cfg, over, tmp_path / "runs" / "l1")
+    stage = json.loads((Path(shown["stage"]["dir"]) / "stage.json").read_text())
+    assert stage["config"]["pipeline"]["weights"] == {"l1": 1.0, "percep": 0, "adv": 0}
+    assert not Plan.from_config(OmegaConf.create(stage["config"])).builds("disc")   # adv=0: no discriminator
+    default = stage_key(compose(stage_overrides([o for o in over if o not in l1_only], "sr_pretrain")))
+    assert shown["stage"]["key"] != default   # the default stage (what SR pipelines start from) is another
+    # a run that merely needs the stage keeps its pipeline.* for itself
+    assert not any(o.startswith("pipeline.") for o in stage_overrides(["+pipeline=fjl", *l1_only], "sr_pretrain"))

@@ -176,3 +176,72 @@ def test_a_joblib_multirun_shares_the_stage_and_trains_it_once(tmp_path, tiny):
     assert seg_stages[0]["key"] == seg_stages[1]["key"]
     assert sorted(s["status"] for s in seg_stages) == ["reused", "trained"]
     assert len(list((tmp_path / "cache").glob("hr_seg-*/stage.json"))) == 1
+
+
+_RECORDING_SWEEP = """
+import json, subprocess, sys
+calls = []
+def record(cmd):  # the steps after the jobs: recorded instead of run (their commands are tested elsewhere)
+    calls.append([str(c) for c in cmd[2:]])
+    return 0
+subprocess.call = record  # the sweeper's subprocess.call (importing ulrzoo.train.sweeper before Hydra's plugin
+from ulrzoo.cli import main  # scan would make the scan re-run basic_sweeper under its subclass)
+status = main(sys.argv[2:])
+with open(sys.argv[1], "w") as f:
+    json.dump(calls, f)
+sys.exit(status)
+"""
+
+
+def test_the_nav_and_privacy_steps_get_the_jobs_run_folders(tmp_path, tiny):
+    """The real multirun path (Hydra's launcher, cli's return value, JobReturn, job_folder): every ckpt= the
+    steps after the jobs are handed is a job's own run folder, never the working directory."""
+    over = [o for o in tiny(tmp_path) if not o.startswith("disc.")]
+    calls = tmp_path / "calls.json"
+    args = ["-m", "+sweep=nav", "hydra.sweeper.entries=[pp-deep]", "hydra.sweeper.params.data=synthetic",
+            "+hydra.sweeper.privacy={attack_lr_sizes:[]}", *over]
+    proc = subprocess.run([sys.executable, "-c", _RECORDING_SWEEP, str(calls), *args], cwd=tmp_path, env=_env(),
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    [sweep_dir] = (tmp_path / "out" / "sweeps" / "nav").iterdir()
+    [job] = [p.parent for p in (sweep_dir / "pp-deep-quick-seed0").glob("**/results.json")]
+    assert json.loads((job / "results.json").read_text())["run"]["dir"] == str(job)
+    privacy, nav = json.loads(calls.read_text())
+    assert privacy[:2] == ["ulrzoo", "privacy"] and nav[:3] == ["ulrzoo", "nav", "evaluate"]
+    for step in (privacy, nav):
+        assert [a for a in step if a.startswith("ckpt=") and a != "ckpt=oracle"] == [f"ckpt={job}"], step
+    assert f"out={sweep_dir / 'nav'}" in nav and f"out={sweep_dir / 'privacy'}" in privacy
+
+
+def test_a_ddp_job_in_a_sweep_is_one_config_error_line(tmp_path):
+    args = ["-m", "+sweep=table3", "hydra.sweeper.entries=[pp-deep]", "trainer.devices=2",
+            f"paths.cache_dir={tmp_path}/cache", f"paths.output_dir={tmp_path}/out"]
+    proc = subprocess.run([sys.executable, "-m", "ulrzoo", *args], cwd=tmp_path, env=_env(), capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("config error: sweep job [") and "single-run mode" in lines[0]
+    assert "Traceback" not in proc.stdout + proc.stderr and "HYDRA_FULL_ERROR" not in proc.stderr
+
+
+def test_failed_jobs_end_the_sweep_in_one_line_or_their_traceback(capsys):
+    from hydra.core.utils import JobReturn, JobStatus
+
+    from ulrzoo.config.validation import ConfigError
+    from ulrzoo.train.sweeper import check_jobs
+
+    def job(overrides, value=None, status=JobStatus.COMPLETED):
+        ret = JobReturn(overrides=overrides, status=status)
+        ret._return_value = value
+        return ret
+
+    check_jobs([job(["seed=0"], {"run": {"dir": "x"}})])   # all finished: nothing to say
+    bad = job(["seed=1"], ConfigError("scale.hr=abc: must be an integer"), JobStatus.FAILED)
+    with pytest.raises(SystemExit) as stopped:
+        check_jobs([job(["seed=0"], {}), bad])
+    assert stopped.value.code == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        "error: 1 of 2 sweep jobs failed (each job's error is above): [seed=1]"]
+    crash = job(["seed=2"], RuntimeError("a bug"), JobStatus.FAILED)
+    with pytest.raises(RuntimeError, match="a bug"):   # not one of the one-line kinds: its traceback stays
+        check_jobs([bad, crash])

@@ -34,6 +34,17 @@ def boolean(value: str) -> bool:
     raise argparse.ArgumentTypeError(f"must be true or false, got {value!r}")
 
 
+def non_negative_int(value: str) -> int:
+    """argparse type for counts where 0 means "the default" (threads=0)."""
+    try:
+        number = int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {value!r}") from None
+    if number < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {value!r}")
+    return number
+
+
 class UsageError(ValueError):
     """Bad command-line arguments (exit status 2)."""
 

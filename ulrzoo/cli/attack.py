@@ -13,6 +13,10 @@ It writes ``OUT/weights.pt`` in the run format (``ulrzoo-run-1``, the SR part an
 at the output size for the attack to have a chance. Step progress is logged (stderr); the last line printed
 is ``results: <path>``.
 
+Without ``out=`` it writes to ``<paths.output_dir>/privacy/attack-lr<lr_size>-<scale>``: by default
+``outputs/privacy/attack-lr16-quick`` (``paths.output_dir`` is ``$ULRZOO_OUTPUT``, else ``outputs``, as for runs).
+Bad settings (``lr_size=abc``, ``batch=0``, ``steps=0``) are one line and exit status 2, before anything trains.
+
 The settings are Hydra config, ``ulrzoo/conf/attack/`` (``train.yaml``; ``scale=quick|paper`` is
 ``scale/<name>.yaml``, which sets hr, sr_in, steps and num), listed below with their defaults.
 """
@@ -25,12 +29,13 @@ from ulrzoo.cli.args import run_main
 from ulrzoo.core.errors import ConfigError
 from ulrzoo.privacy.attacker import parse, train
 from ulrzoo.privacy.settings import ATTACK, help_text
+from ulrzoo.train.losses import NonFiniteLossError
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     doc = __doc__ + "\n" + help_text(ATTACK) if any(a in ("-h", "--help", "help") for a in argv) else __doc__
-    return run_main(doc, lambda args: train(parse(args)), argv, (ConfigError,))
+    return run_main(doc, lambda args: train(parse(args)), argv, (ConfigError,), runtime=(NonFiniteLossError,))
 
 
 if __name__ == "__main__":

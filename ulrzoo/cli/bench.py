@@ -37,7 +37,8 @@ from torch.utils.data import DataLoader, Dataset
 
 from ulrzoo.cli.args import KeyValueArgs, boolean, run_main, translate_old_flags
 from ulrzoo.config.compose import choices
-from ulrzoo.config.validation import compose
+from ulrzoo.config.validation import compose, unwritable
+from ulrzoo.core.errors import CheckpointFormatError, ConfigError
 from ulrzoo.core.io import atomic_write_json
 from ulrzoo.data.degrade import resize
 from ulrzoo.deploy.formats import FORMATS, EagerRunner, export_file, load_runner
@@ -45,8 +46,8 @@ from ulrzoo.deploy.frame_model import FrameModel, frame_model
 from ulrzoo.deploy.parity import compare, load_split, run_batches
 from ulrzoo.deploy.precision import quantize_int8
 from ulrzoo.inference.checkpoint import load_checkpoint
-from ulrzoo.inference.model import upsample_input
-from ulrzoo.inference.parts import instantiate_part
+from ulrzoo.inference.model import ULRModel, upsample_input
+from ulrzoo.inference.parts import build_sr_part, instantiate_part
 from ulrzoo.metrics.efficiency import flops_per_image
 from ulrzoo.models.disc import Discriminator
 from ulrzoo.train import losses
@@ -308,6 +309,19 @@ def _frames(cfg, split: str, n: int) -> np.ndarray:
 DEPLOY_ARCHS = {"paper-shaped": (), "native": ("sr=rrdb_native",)}
 
 
+def random_model(scale: str, arch: str = "paper-shaped") -> tuple:
+    """(config, FrameModel) of Ours with DeepLab at ``scale`` in the architecture ``arch``, random weights. The
+    deployed network only, built from its config: no training module, whose feature extractor at quick and medium
+    is the hr_seg stage's segmenter (afe=hr_seg), a stage this bench neither has nor needs."""
+    torch.manual_seed(0)
+    cfg = compose(["+pipeline=ours", "+seg=deeplab", f"scale={scale}", *DEPLOY_ARCHS[arch],
+                   "pipeline.sr_from=init", "pipeline.seg_from=init", "weights.allow_random=true",
+                   "data.splits.train=16", "data.splits.test=4"])
+    sr, sr_in = build_sr_part(cfg)
+    network = ULRModel(sr, instantiate_part(cfg.seg), sr_in, out_size=int(cfg.scale.hr)).eval()
+    return cfg, FrameModel(network, int(cfg.degrade.lr_size), ("labels", "logits"))
+
+
 def deploy(scale: str | None, repeats: int, warmup: int, threads: int, ckpt: str | None = None,
            arch: str = "paper-shaped", calibration: int = 8) -> list[dict]:
     """Every backend x precision of one model at batch 1: ms/frame (median of `repeats` after `warmup`, the
@@ -327,12 +341,7 @@ def deploy(scale: str | None, repeats: int, warmup: int, threads: int, ckpt: str
         arch = "native" if any(o.startswith("sr=rrdb_native") for o in loaded.run.get("overrides") or []) \
             else "paper-shaped"
     else:
-        torch.manual_seed(0)
-        cfg = compose(["+pipeline=ours", "+seg=deeplab", f"scale={scale}", *DEPLOY_ARCHS[arch],
-                       "pipeline.sr_from=init", "pipeline.seg_from=init", "weights.allow_random=true",
-                       "data.splits.train=16", "data.splits.test=4"])
-        module = build_module(cfg, stages={})
-        model = FrameModel(module.model.eval(), int(cfg.degrade.lr_size), ("labels", "logits"))
+        cfg, model = random_model(scale, arch)
         split, calib, name = None, _frames(cfg, "train", calibration), f"ours ({arch}, random weights)"
     frame = calib[:1]
     runners = {}
@@ -412,10 +421,34 @@ def main(argv: list[str] | None = None) -> int:
         from ulrzoo.cli import loader_bench
 
         return loader_bench.main(argv[1:])
-    return run_main(ARGS, lambda settings, _: _bench(SimpleNamespace(**settings), argv), argv)
+    return run_main(ARGS, lambda settings, _: _bench(SimpleNamespace(**settings), argv), argv,
+                    errors=(ConfigError,), runtime=(CheckpointFormatError, FileNotFoundError, ValueError))
+
+
+def check_settings(args) -> None:
+    """Every setting before any model is built or timed: one ConfigError naming the key and what it takes."""
+    for key, allowed in (("scales", tuple(choices("scale"))), ("segs", BACKBONES), ("archs", tuple(DEPLOY_ARCHS))):
+        value = getattr(args, key)
+        unknown = [v for v in value.split(",") if v not in allowed and v]
+        if unknown:
+            raise ConfigError(f"{key}={value}: unknown {', '.join(map(repr, unknown))}; give a comma-separated "
+                              f"list from {', '.join(allowed)}")
+    for key in ("threads", "steps", "repeats", "rounds", "paper_batch"):
+        value = getattr(args, key)
+        if value is not None and value < 1:
+            raise ConfigError(f"{key}={value}: give a whole number of at least 1")
+    for ckpt in args.ckpt:
+        if not Path(ckpt).exists():
+            raise ConfigError(f"ckpt={ckpt}: no such run folder or model file (a run folder, its weights.pt, or a "
+                              "converted authors' checkpoint)")
+    if args.deploy and args.out:
+        why = unwritable(args.out)
+        if why:
+            raise ConfigError(f"out={args.out}: cannot write there ({why}); choose another out= or make it writable")
 
 
 def _bench(args, argv: list[str]) -> int:
+    check_settings(args)
     warnings.filterwarnings("ignore")
     if args.deploy:
         torch.set_num_threads(args.threads)

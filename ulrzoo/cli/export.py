@@ -9,7 +9,10 @@ upsampling to the SR input size is inside the graph (``ulrzoo.deploy.frame_model
 kept, it is run on the model's test split (the frames `predict` would make) against the eager model:
 fp32 exports must agree to 1e-4 in the logits and on >= 99.99% of the labels, or nothing is written
 (exit 1). int8 (format=onnx only) is calibrated on the train split; its agreement is printed, not enforced.
-The check's numbers go to `<out>.parity.json`.
+The check's numbers go to `<out>.parity.json`. The file is written and checked in a work folder beside out
+(`.<name>.export-*/`, under a name no runner loads) and only then renamed onto out; an export killed midway
+leaves nothing at out, and the next export into out removes its leftovers. out's folder is checked writable
+before the model loads.
 """
 
 from __future__ import annotations
@@ -63,7 +66,7 @@ def summary(result: dict, out: Path) -> str:
 def main(argv: list[str] | None = None) -> int:
     """CLI entry; returns the exit status (0 ok, 1 runtime error or parity failure, 2 usage or config error)."""
     return run_main(ARGS, _export, argv, errors=(ConfigError,),
-                    runtime=(CheckpointFormatError, FileNotFoundError, ValueError))
+                    runtime=(CheckpointFormatError, OSError, ValueError))   # OSError: e.g. the disk filled up
 
 
 def _export(settings: dict, _overrides: list[str]) -> int:

@@ -2,26 +2,33 @@
 
 One episode of object-goal navigation (Algorithm 1) in the simulated house with that model (or the
 ground-truth ``oracle``): writes episode.json, map.png (top-down, trajectory, waypoints, target) and
-frames.png (the 16x16 input, the SR output, the segmentation) into ``out``. ``ulrzoo nav evaluate`` is the
+frames.png (the 16x16 input, the SR output, the segmentation) into ``out`` (default
+``<paths.output_dir>/nav/<name>-<sha8>/<target>-<start>-seed<seed>``: one folder per model file; replacing an
+episode of another model, other settings or another trial is a warning that names the difference). ``ulrzoo nav evaluate`` is the
 40-trial protocol (:mod:`ulrzoo.cli.nav_evaluate`). Both take the navigation settings (conf/nav, Hydra
 overrides such as ``algorithm.max_steps=300``); ``--help`` lists them.
 """
 
 from __future__ import annotations
 
+import logging
 import sys
 from pathlib import Path
 
 from ulrzoo.cli.args import KeyValueArgs, UsageError, run_main
-from ulrzoo.core.errors import ConfigError
+from ulrzoo.core.errors import CheckpointFormatError, ConfigError
+from ulrzoo.core.io import CorruptFileError
 from ulrzoo.nav.config import load_nav_config, settings_help
+
+log = logging.getLogger(__name__)
 
 ARGS = KeyValueArgs(
     "ulrzoo nav",
     required={"ckpt": "a run folder, weights.pt or inference checkpoint; or `oracle` (ground-truth labels)",
               "target": "sofa | chair | table | painting (any of the paper's classes but background)"},
-    optional={"start": ("corridor", "corridor | room | X,Y,YAW"), "seed": ("0", "the repeat: layout and start"),
-              "out": (None, "output folder (default outputs/nav/<ckpt name>/<target>-<start>-seed<seed>)"),
+    optional={"start": ("corridor", "corridor | room | X,Y,YAW"),
+              "seed": ("0", "the repeat, an integer >= 0: layout and start"),
+              "out": (None, "output folder (default <paths.output_dir>/nav/<name>-<sha8>/<target>-<start>-seed<seed>)"),
               "device": ("cpu", "cpu | cuda | auto")},
     overrides=True, extra="`ulrzoo nav evaluate --help`: the 40-trial protocol. Other key=value arguments are the "
                           "settings below (e.g. algorithm.max_steps=300 world.rooms=[1,1] engine._target_=pkg.Class).")
@@ -42,19 +49,45 @@ def main(argv: list[str] | None = None) -> int:
     if any(a in ("-h", "--help", "help") for a in argv):
         print(usage())
         return 0
-    return run_main(ARGS.usage(), _episode, argv, errors=(UsageError, ConfigError))
+    return run_main(ARGS.usage(), _episode, argv, errors=(UsageError, ConfigError),
+                    runtime=(CheckpointFormatError, CorruptFileError))
+
+
+def parse_seed(text: str) -> int:
+    """``seed=`` as the repeat number, or one ConfigError naming it."""
+    try:
+        seed = int(text)
+    except ValueError:
+        seed = -1
+    if seed < 0:
+        raise ConfigError(f"nav: seed={text}: must be an integer >= 0 (the repeat: it picks the layout and the start)")
+    return seed
 
 
 def _episode(argv: list[str]) -> int:
-    from ulrzoo.nav.episode import run_episode, write_episode
+    from ulrzoo.nav.episode import check_out, episode_key, read_episode, run_episode, write_episode
+    from ulrzoo.nav.protocol import model_folder, model_name
     from ulrzoo.nav.segmenter import load_segmenter
 
     own, overrides = ARGS.split(argv)
+    seed = parse_seed(own["seed"])
     cfg = load_nav_config(overrides)
+    if own["out"]:
+        check_out(Path(own["out"]))   # before the model loads
     segmenter = load_segmenter(own["ckpt"], own["device"], int(cfg.render.oracle_size))
-    episode = run_episode(segmenter, cfg, own["target"], own["start"], int(own["seed"]))
-    name = "oracle" if own["ckpt"] == "oracle" else Path(own["ckpt"]).name
-    out = Path(own["out"] or Path("outputs") / "nav" / name / f"{own['target']}-{own['start']}-seed{own['seed']}")
+    name = "oracle" if own["ckpt"] == "oracle" else model_name(own["ckpt"], segmenter.loaded)
+    out = Path(own["out"] or Path(cfg.paths.output_dir) / "nav" / model_folder(name, segmenter)
+               / f"{own['target']}-{own['start']}-seed{seed}")
+    check_out(out)
+    made = out / "episode.json"
+    if made.is_file():   # never overwrite another episode without a word
+        old, why = read_episode(made, episode_key(cfg, segmenter, own["target"], own["start"], seed))
+        if old is None:
+            log.warning("nav: %s holds another episode, which this one replaces: %s", made,
+                        why.removeprefix("it is another episode: "))
+        else:
+            log.info("nav: running the episode in %s again (the same model, settings and trial)", made)
+    episode = run_episode(segmenter, cfg, own["target"], own["start"], seed)
     path = write_episode(episode, out)
     r = episode.record
     print(f"{r['target']} from {r['start']} (seed {r['seed']}): {'success' if r['success'] else 'failure'} "

@@ -31,7 +31,10 @@ The preprocessing (a run's degradation, the authors' PIL chain) and the forward 
 ``ulrzoo.inference.model``'s: the same path eval, the bench, privacy and navigation use. `backend` other than eager,
 or `precision` other than fp32, runs the model's exported graph instead (``ulrzoo.deploy``: exported on first
 use into the cache, int8 calibrated on the model's train split); on the CPU only. `threads` sets the
-intra-op threads of any backend (0: the library's default).
+intra-op threads of any backend (0: the library's default). An exported `.onnx` file is not a `ckpt=`: predict
+makes and runs its own with backend=onnx from the run, and a file from `ulrzoo export` runs in onnxruntime.
+
+16-bit PNGs (RGB or grey) are scaled to 8 bits (round(v * 255 / 65535)) before the reduction, never clipped.
 """
 
 from __future__ import annotations
@@ -43,7 +46,7 @@ from pathlib import Path
 
 import torch
 
-from ulrzoo.cli.args import KeyValueArgs, boolean, run_main
+from ulrzoo.cli.args import KeyValueArgs, boolean, non_negative_int, run_main
 from ulrzoo.deploy.formats import BACKENDS
 from ulrzoo.deploy.precision import PRECISIONS
 from ulrzoo.inference.model import Inference, prepare_pil, prepare_run, resolve_device  # noqa: F401  (re-exported)
@@ -63,7 +66,7 @@ ARGS = KeyValueArgs(
               "backend": ("eager", "eager | onnx | torchscript | pt2 (an exported graph, made on first use)"),
               "precision": ("fp32", "fp32 | bf16 (eager) | int8 (onnx)"),
               "threads": (0, "intra-op threads (0: the backend's default)")},
-    types={"save_sr": boolean, "save_logits": boolean, "save_lr": boolean, "threads": int},
+    types={"save_sr": boolean, "save_logits": boolean, "save_lr": boolean, "threads": non_negative_int},
     choices={"backend": BACKENDS, "precision": PRECISIONS}, overrides=False)
 
 

@@ -1,6 +1,7 @@
 """`ulrzoo report DIR... [out=DIR] [zoo_readme=PATH]`: tables, figures, an index, the zoo README.
 
-Writes under out (default reports/latest):
+Writes under out (default <paths.output_dir>/reports/latest: outputs/reports/latest, or under $ULRZOO_OUTPUT, as
+for runs):
   tables/<name>.md|.csv|.tex   named by the paper's table numbers: table3 (mIoU/mAcc/time), table4 (image and
                                region metrics), table5 (MPICD), table6 (zero-shot), table8 (privacy vs input
                                resolution), table11 (alpha ablation); then ours (other backbones) and other;
@@ -16,9 +17,12 @@ Writes under out (default reports/latest):
                                privacy_examples (one image per category at each resolution and through each model);
                                a figure without inputs is skipped
   report.md                    an index linking every file, then every table in markdown
-and, only with zoo_readme=PATH, the zoo README at PATH (the committed one: zoo_readme=baselines/README.md).
+and, only with zoo_readme=PATH, the zoo README at PATH (the committed one: zoo_readme=baselines/README.md): a new
+file, or in an existing one the part between its <!-- generated:begin --> and <!-- generated:end --> lines (the
+rest, e.g. hand-written paragraphs, is kept verbatim; a file without those markers is refused).
 Prints each path written; skipped figures, unfinished folders and left-out runs go to stderr. Folders holding
-no finished run (no results.json below them) are an error (exit status 2): nothing is written.
+no finished run (no results.json below them), an out or zoo_readme that cannot be written, or a README without
+markers are an error (exit status 2): nothing is written.
 """
 
 from __future__ import annotations
@@ -29,6 +33,8 @@ import sys
 from pathlib import Path
 
 from ulrzoo.cli.args import KeyValueArgs, run_main
+from ulrzoo.config.compose import default_output_dir
+from ulrzoo.config.validation import unwritable
 from ulrzoo.core.io import atomic_write_text
 from ulrzoo.report.claims import claims_table
 from ulrzoo.report.collect import Collection, ReportInputError, collect
@@ -36,7 +42,7 @@ from ulrzoo.report.deploy import deploy_table
 from ulrzoo.report.figures import FigureOutcome, make_figures
 from ulrzoo.report.nav import nav_tables
 from ulrzoo.report.privacy import privacy_tables
-from ulrzoo.report.readme import zoo_readme
+from ulrzoo.report.readme import BEGIN, END, merge_readme, zoo_readme
 from ulrzoo.report.robustness import robustness_table
 from ulrzoo.report.tables import SPECS, Table, build_tables
 from ulrzoo.report.writers import to_csv, to_latex, to_markdown
@@ -47,7 +53,8 @@ WRITERS = {"md": to_markdown, "csv": to_csv, "tex": to_latex}
 
 ARGS = KeyValueArgs(
     "ulrzoo report", positional={"dir": "run, sweep or eval folders (walked for results.json)"}, many=True,
-    optional={"out": ("reports/latest", "output folder"),
+    optional={"out": (None, "output folder (default: <paths.output_dir>/reports/latest)"),
+              "paths.output_dir": (None, "where out defaults to (default: $ULRZOO_OUTPUT, else outputs)"),
               "zoo_readme": (None, "also write the zoo README here (e.g. baselines/README.md); default: none is written")},
     overrides=False, old_flags={"--out": "out", "--zoo-readme": "zoo_readme"}, doc=__doc__.split("\n", 2)[2])
 
@@ -116,13 +123,39 @@ def write_report(argv: list[str]) -> list[Path]:
     return _write(*ARGS.split(argv))
 
 
+def out_folder(settings: dict) -> Path:
+    """``out``, else ``<paths.output_dir>/reports/latest`` (paths.output_dir: $ULRZOO_OUTPUT or outputs)."""
+    if settings.get("out"):
+        return Path(settings["out"])
+    return Path(settings.get("paths.output_dir") or default_output_dir()) / "reports" / "latest"
+
+
+def _check_writable(out: Path, readme: Path | None) -> None:
+    """Before anything is written: the report folder and the README's folder can be made and written."""
+    for key, folder in (("out", out), ("zoo_readme", None if readme is None else readme.parent)):
+        problem = None if folder is None else unwritable(folder)
+        if problem:
+            shown = out if key == "out" else readme
+            raise ReportInputError(f"{key}={shown}: cannot write there ({problem}); nothing was written: "
+                                   f"choose another {key}=")
+    if readme is not None and readme.exists() and not os.access(readme, os.W_OK):
+        raise ReportInputError(f"zoo_readme={readme}: the file is not writable; nothing was written")
+
+
 def _write(settings: dict, _overrides: list[str]) -> list[Path]:
-    dirs, out = settings["dir"], Path(settings["out"])
+    dirs, out = settings["dir"], out_folder(settings)
     zoo = load_zoo()
     found = collect(dirs, zoo)
     nav = nav_tables(dirs)   # Table 9, when navigation evaluations (ulrzoo nav evaluate) are given
     if not (found.records or found.privacy or nav or found.deploy):  # an empty or mistyped folder: no all-dash report
         raise ReportInputError(no_runs_message(dirs, found))
+    # Only on request: a default path would rewrite the committed zoo README from whatever folders were given.
+    asked_readme = settings["zoo_readme"] is not None and settings["zoo_readme"].lower() != "none"  # 'none': old "don't"
+    readme = Path(settings["zoo_readme"]) if asked_readme else None
+    _check_writable(out, readme)
+    existing = readme.read_text() if readme is not None and readme.is_file() else None
+    if existing is not None:
+        merge_readme(existing, f"{BEGIN}\n{END}\n", readme)   # its markers, checked before anything is written
     written: list[Path] = []
     tables = []
     privacy = privacy_tables(found.privacy) if found.privacy else []   # only with a privacy evaluation among the inputs
@@ -137,11 +170,9 @@ def _write(settings: dict, _overrides: list[str]) -> list[Path]:
     written += [p for f in figures for p in f.paths]
     asked = [f"zoo_readme={settings['zoo_readme']}"] if settings["zoo_readme"] else []
     command = "ulrzoo report " + shlex.join([*dirs, f"out={out}", *asked])   # in today's form, however it was typed
-    readme = None
-    # Only on request: a default path would rewrite the committed zoo README from whatever folders were given.
-    if settings["zoo_readme"] is not None and settings["zoo_readme"].lower() != "none":  # 'none': the old "don't"
-        readme = Path(settings["zoo_readme"])
-        written.append(atomic_write_text(readme, zoo_readme(found.records, zoo, command, str(out))))
+    if readme is not None:
+        generated = zoo_readme(found.records, zoo, command, str(out))
+        written.append(atomic_write_text(readme, merge_readme(existing, generated, readme)))
     written.append(atomic_write_text(out / "report.md", index_text(command, found, tables, figures, out, readme)))
     for line in skipped_lines(found, figures, out):
         print(line, file=sys.stderr)

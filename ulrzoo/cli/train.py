@@ -2,12 +2,14 @@
 recipe trains) and test one pipeline. Hydra composes ulrzoo/conf; `--help` shows its config groups.
 
 Bad input ends in one line on stderr, before anything trains: a config error (exit 2), or a folder the run
-cannot write, named with the setting that moves it (exit 1).
+cannot write, named with the setting that moves it (exit 1). A run that ends in a config error leaves no run
+folder behind (Hydra makes it before the task starts: it is removed again while it holds only Hydra's files).
 """
 
 from __future__ import annotations
 
 import errno
+import shutil
 import sys
 from pathlib import Path
 
@@ -52,25 +54,30 @@ def register_plugins() -> None:
         plugins.register(plugin)
 
 
-def preflight(argv: list[str]) -> str | None:
-    """The one-line error for an output or cache folder this process cannot write, or None.
+def preflight(argv: list[str]) -> tuple[str, int] | None:
+    """(the one-line error, the exit status) of a command that must not reach Hydra, or None.
 
-    Runs before Hydra: Hydra makes the run folder under paths.output_dir before the task starts, so a
-    read-only one would otherwise end in Hydra's PermissionError traceback. Anything this check cannot
-    compose (a bad override, a sweep's `a,b` values, Hydra flags) is left to Hydra and validate to report.
+    Runs before Hydra: a single run whose overrides do not compose (an unknown `+pipeline=`, a key that is
+    not in the config) is a config error (2) in one line, not Hydra's multi-line report with exit 1; and
+    Hydra makes the run folder under paths.output_dir before the task starts, so a read-only output or
+    cache folder (1) would otherwise end in Hydra's PermissionError traceback. What this check cannot
+    compose in a sweep (its `a,b` values) or with Hydra's other flags is left to Hydra and validate.
     """
     if any(a.startswith("-") and a not in _PLAIN_FLAGS for a in argv):
         return None
     overrides = [a for a in argv if not a.startswith("-") and not a.lstrip("+~").startswith("hydra")]
+    multirun = any(a in ("-m", "--multirun") for a in argv)
     settings = ["paths.output_dir"]
     try:
         cfg = compose(overrides)
-    except Exception:  # noqa: BLE001  (a sweep's `a,b` values, or an error Hydra reports once it composes)
+    except Exception as err:  # noqa: BLE001  (a sweep's `a,b` values, or an error Hydra reports once it composes)
+        if isinstance(err, ConfigError) and not multirun:
+            return f"config error: {str(err).splitlines()[0]}", 2
         try:  # then the folders alone
             cfg = compose([o for o in overrides if o.split("=", 1)[0].lstrip("+~").split(".", 1)[0] == "paths"])
         except Exception:  # noqa: BLE001
             return None
-        if any(a in ("-m", "--multirun") for a in argv):
+        if multirun:
             settings.append("paths.cache_dir")  # a sweep's jobs nearly all train stages
     else:
         try:
@@ -80,12 +87,55 @@ def preflight(argv: list[str]) -> str | None:
         except Exception:  # noqa: BLE001  (no choices yet, or a recipe validate will reject)
             pass
     try:
+        folder = Path(OmegaConf.select(cfg, "paths.output_dir")).absolute()
+        _ROOT_EXISTED[folder] = folder.exists()   # a root this command creates goes again with its run folder
+    except Exception:  # noqa: BLE001  (Hydra reports a path that does not resolve)
+        pass
+    try:
         check_writable(cfg, settings)
     except ConfigError as err:
-        return str(err)
+        return f"error: {err}", 1
     except Exception:  # noqa: BLE001  (a path that does not resolve: Hydra says which)
         return None
     return None
+
+
+_ROOT_EXISTED: dict[Path, bool] = {}   # paths.output_dir -> whether it existed before this command (preflight)
+_HYDRA_ONLY = {".hydra"}   # what Hydra puts in a run folder before the task starts (and the job's log)
+
+
+def remove_unused_run_folder(run_dir: Path, output_dir: str | Path | None) -> bool:
+    """Remove a run folder that holds only what Hydra made before the task (``.hydra/``, the job's ``*.log``),
+    then its parents that are left empty, up to the output folder (kept unless this command created it);
+    returns whether it removed the run folder.
+
+    A config error stops the run before it writes anything, and an empty folder per typo would look like a
+    run that crashed. A folder with anything else in it (a checkpoint, results.json) is never touched.
+    """
+    run_dir = Path(run_dir)
+    try:
+        entries = list(run_dir.iterdir())
+    except OSError:
+        return False
+    if any(not (e.name in _HYDRA_ONLY or (e.is_file() and e.suffix == ".log")) for e in entries):
+        return False
+    shutil.rmtree(run_dir, ignore_errors=True)
+    if output_dir is None:
+        return not run_dir.exists()
+    root = Path(output_dir).absolute()
+    parent = run_dir.absolute().parent
+    while parent != root and parent.is_relative_to(root):
+        try:
+            parent.rmdir()   # only when empty: a sibling run keeps its parents
+        except OSError:
+            break
+        parent = parent.parent
+    if parent == root and _ROOT_EXISTED.get(root) is False:
+        try:
+            root.rmdir()
+        except OSError:
+            pass
+    return not run_dir.exists()
 
 
 def _write_error(cfg: DictConfig, err: OSError) -> str | None:
@@ -102,8 +152,17 @@ def _write_error(cfg: DictConfig, err: OSError) -> str | None:
     return None
 
 
+def _output_dir(cfg: DictConfig) -> str | None:
+    try:
+        return OmegaConf.select(cfg, "paths.output_dir", default=None)
+    except Exception:  # noqa: BLE001  (an interpolation that does not resolve: keep every parent)
+        return None
+
+
 @hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
-def cli(cfg: DictConfig) -> None:
+def cli(cfg: DictConfig) -> dict:
+    """One run; returns its results (Hydra keeps them as the job's return value: a sweep reads its folder,
+    ``run.dir``, from them, see ulrzoo.train.sweeper.job_folder)."""
     from ulrzoo.train.run import main  # heavy imports after the config is known to be usable
 
     hc = HydraConfig.get()
@@ -111,10 +170,12 @@ def cli(cfg: DictConfig) -> None:
     try:
         check_overrides(cfg, overrides)  # a typo'd `+pipline=` is named as such, before "missing choice"
         check_choices(cfg)
-        main(cfg, overrides, hc.runtime.output_dir)
+        return main(cfg, overrides, hc.runtime.output_dir)
     except (ConfigError, NonFiniteLossError) as err:
         kind = "config error" if isinstance(err, ConfigError) else "training stopped"
         print(f"{kind}: {err}", file=sys.stderr)
+        if isinstance(err, ConfigError):
+            remove_unused_run_folder(Path(hc.runtime.output_dir), _output_dir(cfg))
         if hc.mode == RunMode.MULTIRUN:
             raise  # the launcher records this job as failed; exiting here would end the whole sweep
         sys.exit(2 if isinstance(err, ConfigError) else 1)
@@ -134,8 +195,9 @@ def main(argv: list[str] | None = None) -> int:
     register_plugins()
     problem = preflight(argv)
     if problem:
-        print(f"error: {problem}", file=sys.stderr)
-        return 1
+        message, status = problem
+        print(message, file=sys.stderr)
+        return status
     saved = sys.argv
     sys.argv = [saved[0], *argv]
     try:

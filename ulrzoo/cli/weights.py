@@ -1,6 +1,9 @@
 """``ulrzoo weights [all=true] [hash=false] [overrides...]``: the pretrained files a run needs (its own
 and its stages'), found or missing, where to put each and where to get it; ``all=true`` lists the registry.
-Exit status 1 while a required file is missing (``weights.allow_random=false``), 2 on a config error."""
+Exit status 1 while a required file is missing (``weights.allow_random=false``), 2 on a config error.
+
+``ulrzoo weights download NAME... | all=true [force=true] [overrides...]``: the one command that downloads
+(opt-in; runs never do): each registry file into the folder its lookup reads, checked against its sha256."""
 
 from __future__ import annotations
 
@@ -10,12 +13,13 @@ from pathlib import Path
 from hydra.errors import HydraException
 from omegaconf.errors import OmegaConfBaseException
 
-from ulrzoo.cli.args import KeyValueArgs, boolean, run_main
+from ulrzoo.cli.args import KeyValueArgs, UsageError, boolean, run_main
 from ulrzoo.config.plan import Plan
 from ulrzoo.config.validation import ConfigError, check_choices, compose
 from ulrzoo.core.io import sha256_file
+from ulrzoo.weights.download import DownloadError
 from ulrzoo.weights.lookup import WeightNeed, locate, needed_weights, put_at, weight_settings
-from ulrzoo.weights.registry import REGISTRY, WeightSpec
+from ulrzoo.weights.registry import REGISTRY, WeightSpec, spec_for
 
 
 def _describe_found(spec: WeightSpec, found, hashing: bool) -> list[str]:
@@ -41,6 +45,7 @@ def describe(need: WeightNeed, weights_dir: Path, allow_random: bool, hashing: b
         return [f"[n/a]     {need.config_key}{where}: not applicable: random init by design "
                 "(no published file fits the configured architecture)"]
     spec = need.spec
+    assert spec is not None   # need.key is set
     status = "found" if need.found else ("missing" if allow_random else "MISSING")
     lines = [f"[{status}]".ljust(10) + f"{spec.key}  <- {need.config_key}{where}",
              f"    what:      {spec.what}", f"    expected:  {' or '.join(spec.files)}"]
@@ -91,9 +96,58 @@ ARGS = KeyValueArgs(
     doc=__doc__, extra="overrides: the run's, +pipeline=P +seg=S [key=value ...] (with all=true: paths.weights_dir=...)")
 
 
+DOWNLOAD = KeyValueArgs(
+    "ulrzoo weights download NAME...", optional={"all": (False, "every registry file that can be downloaded"),
+                                         "force": (False, "download again a file that is already present")},
+    types={"all": boolean, "force": boolean}, old_flags={"--all": "all=true", "--force": "force=true"},
+    doc="NAME...: registry keys (ulrzoo weights all=true lists them; timm_<model> works too). Each file goes "
+        "where the lookup reads it (weights_dir, or the Hugging Face cache) and is checked against its sha256: "
+        "a wrong hash deletes it and names both hashes. Exit status 1 when a download failed.",
+    extra="overrides: paths.weights_dir=DIR (default $ULRZOO_WEIGHTS or ./weights)")
+
+
 def main(argv: list[str] | None = None) -> int:
     """The CLI; returns the exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["download"]:
+        # the bare words are registry keys; KeyValueArgs takes the key=value rest
+        names = [a for a in argv[1:] if "=" not in a and not a.startswith(("-", "+", "~")) and a != "help"]
+        rest = [a for a in argv[1:] if a not in names]
+        return run_main(DOWNLOAD, lambda settings, overrides: _download(names, settings, overrides), rest,
+                        errors=(ConfigError, HydraException, OmegaConfBaseException), runtime=(DownloadError,))
     return run_main(ARGS, _weights, argv, errors=(ConfigError, HydraException, OmegaConfBaseException))
+
+
+def _download(names: list[str], settings: dict, overrides: list[str]) -> int:
+    from ulrzoo.weights.download import download, how
+
+    if settings["all"] == bool(names):
+        raise UsageError("give the registry keys to download, or all=true (not both)")
+    weights_dir, search_caches, _ = weight_settings(compose(overrides))
+    specs = [spec_for(n) for n in names] if names else list(REGISTRY.values())
+    failed = by_hand = 0
+    for spec in specs:
+        if how(spec) is None:
+            by_hand += 1
+            print(f"[by hand]  {spec.key}: {spec.source}  (put it at {put_at(spec, weights_dir)})")
+            continue
+        found = locate(spec, weights_dir, search_caches=search_caches)
+        if found is not None and not settings["force"]:
+            print(f"[present]  {spec.key}: {found.path}  ({found.where}; force=true downloads it again)")
+            continue
+        try:
+            fetched = download(spec, weights_dir)
+        except DownloadError as err:
+            if names and len(specs) == 1:
+                raise
+            failed += 1
+            print(f"[failed]   {err}", file=sys.stderr)
+            continue
+        print(f"[fetched]  {spec.key}: {fetched.path}\n    sha256:    {fetched.sha256}  ({fetched.checked})")
+    if names and by_hand == len(specs):
+        return 1   # nothing asked for can be downloaded: said above, per key
+    print(f"summary: {len(specs) - failed - by_hand} present or fetched, {failed} failed, {by_hand} to get by hand")
+    return 1 if failed else 0
 
 
 def _weights(settings: dict, overrides: list[str]) -> int:

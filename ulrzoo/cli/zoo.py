@@ -1,4 +1,4 @@
-"""`ulrzoo zoo list [table=T] | show NAME | run NAME [overrides...]`: the baseline zoo's command.
+"""`ulrzoo zoo list [table=T] | show NAME | run NAME [overrides...] | card RUN`: the baseline zoo's command.
 
 `run` is exactly `python -m ulrzoo <the entry's overrides> zoo=NAME <your overrides>`, with your override of a
 key the entry sets replacing the entry's; its exit status is the run's.
@@ -28,7 +28,7 @@ def _number(value) -> str:
 def format_list(entries: Sequence[ZooEntry], table: str | None = None) -> str:
     """A text table of the entries: name, label, tables, the paper's mIoU/mAcc (of `table`, else of the
     entry's first table) and the overrides."""
-    rows = [("name", "label", "tables", *MAIN_METRICS, "overrides")]
+    rows: list[tuple[str, ...]] = [("name", "label", "tables", *MAIN_METRICS, "overrides")]
     for e in entries:
         numbers = e.paper.get(table or e.tables[0], {})
         rows.append((e.name, e.label, ",".join(e.tables), *(_number(numbers.get(m)) for m in MAIN_METRICS),
@@ -73,6 +73,15 @@ def run_entry(entry: ZooEntry, user_args: Sequence[str] = ()) -> int:
     return subprocess.call(argv)
 
 
+CARD = KeyValueArgs(
+    "ulrzoo zoo card", optional={"run": (None, "a finished run folder: its README.md model card goes beside weights.pt"),
+                                 "privacy": (None, "privacy evaluation folders whose SR rows name the run"),
+                                 "report": (None, "a committed report folder (tables/*.csv): a card per entry with "
+                                                  "results, in REPORT/cards/NAME/README.md"),
+                                 "privacy_report": (None, "with report=: a privacy report folder (tables/table8.csv)"),
+                                 "entry": (None, "with report=: only this entry"),
+                                 "readme": (None, "with report=: link each card from this zoo README's table")},
+    repeat=("privacy",), overrides=False)
 LIST = KeyValueArgs("ulrzoo zoo list", optional={"table": (None, "only the rows of this table, with its numbers")},
                     choices={"table": TABLES}, overrides=False, old_flags={"--table": "table"})
 SHOW = KeyValueArgs("ulrzoo zoo show", positional={"name": "a zoo entry (ulrzoo zoo list)"}, overrides=False)
@@ -83,6 +92,8 @@ USAGE = f"""usage: ulrzoo zoo list [table=T] | show NAME | run NAME [overrides..
   list [table=T]          the entries, with the paper's mIoU/mAcc (T: {' | '.join(TABLES)})
   show NAME               an entry's overrides, command and paper numbers
   run NAME [overrides]    run an entry: python -m ulrzoo <entry overrides> zoo=NAME <overrides> (Hydra's flags too)
+  card RUN [privacy=DIR]  write RUN/README.md, a Hugging Face model card (entry, settings, data, metrics per seed,
+                          intended use, privacy rows, how to load); card report=DIR: one per entry of a report
 
 old flags, accepted for one release with a warning: list --table T -> list table=T"""
 
@@ -100,7 +111,41 @@ def _zoo(argv: list[str]) -> int:
         if not rest or "=" in rest[0] or rest[0].startswith("-"):
             raise UsageError("zoo run needs the entry's NAME first")
         return run_entry(get_entry(rest[0]), rest[1:])
-    raise UsageError(f"unknown zoo command {action!r}" if action else "give list, show NAME or run NAME")
+    if action == "card":
+        return _card(CARD.split([f"run={a}" if "=" not in a else a for a in rest])[0])
+    raise UsageError(f"unknown zoo command {action!r}" if action else "give list, show NAME, run NAME or card RUN")
+
+
+def _card(settings: dict) -> int:
+    from ulrzoo.zoo import card
+
+    if bool(settings["run"]) == bool(settings["report"]):
+        raise UsageError("zoo card needs a run folder (RUN) or report=DIR, not both")
+    if settings["run"]:
+        print(card.write(card.from_run(settings["run"], settings["privacy"]), settings["run"]))
+        return 0
+    zoo = load_zoo()
+    names = [settings["entry"]] if settings["entry"] else card.report_entries(settings["report"])
+    written = {}
+    for name in names:
+        entry = get_entry(name, zoo)
+        made = card.from_report(settings["report"], entry.name, zoo, _resolved, settings["privacy_report"])
+        written[name] = card.write(made, f"{settings['report']}/cards/{name}")
+        print(written[name])
+    if settings["readme"]:
+        print(f"{settings['readme']}: {card.link_cards(settings['readme'], written)} rows link their card")
+    return 0
+
+
+def _resolved(entry: ZooEntry, scale: str) -> dict:
+    """The entry's resolved config at the report's scale (its key settings go into the card)."""
+    from omegaconf import OmegaConf
+
+    from ulrzoo.config.compose import compose
+
+    cfg = compose([*entry.overrides, f"scale={scale or 'quick'}", "weights.search_caches=false"])
+    resolved = OmegaConf.to_container(cfg, resolve=True)
+    return resolved if isinstance(resolved, dict) else {}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -108,7 +153,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     # `run NAME`'s own arguments go on to Hydra as they are (its flags and its --help too)
     head, tail = (argv[:2], argv[2:]) if argv[:1] == ["run"] else (argv, [])
-    return run_main(USAGE, lambda args: _zoo(args + tail), head, errors=(ZooError,))
+    from ulrzoo.zoo.card import CardError
+
+    return run_main(USAGE, lambda args: _zoo(args + tail), head, errors=(ZooError, CardError))
 
 
 if __name__ == "__main__":

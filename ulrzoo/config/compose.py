@@ -37,6 +37,13 @@ def project_file(relative: str) -> Path:
 SWEEPS_DIR = project_file("sweeps")   # the sweeps search path (hydra_plugins): sweeps/sweep/<name>.yaml
 
 
+def default_output_dir() -> Path:
+    """A run's ``paths.output_dir`` with no override ($ULRZOO_OUTPUT, else ``outputs``: conf/paths/default.yaml),
+    for the commands that are not runs (report, attack) to put their default outputs beside the runs'."""
+    paths = OmegaConf.load(CONF_DIR / "paths" / "default.yaml")
+    return Path(str(OmegaConf.select(paths, "output_dir")) or "outputs")
+
+
 def _div(a, b) -> int:
     a, b = int(a), int(b)
     if b <= 0 or a % b:

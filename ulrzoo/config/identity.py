@@ -80,8 +80,19 @@ def in_identity(override: str) -> bool:
     return "=" in str(override) and override_key(override) not in ("scale", "seed") and not is_non_identity(override)
 
 
-def stage_run_accepts(override: str, stage: str) -> bool:
+def stage_run_accepts(override: str, stage: str, key_roots=frozenset()) -> bool:
     """A stage run by name (PP-384: `+pipeline=hr_seg`) takes the overrides its cache key covers and the
-    non-identity ones; anything else (e.g. pipeline.max_epochs) would be silently ignored by the cache."""
+    non-identity ones; anything else would be silently ignored by the cache.
+
+    ``key_roots``: the roots of the stage's own ``pipeline.key_parts`` (``pipeline``, and for sr_pretrain
+    ``disc``, ``afe``). A stage run by name is the stage itself, so its own recipe's settings
+    (`pipeline.weights.l1=1.0`) are in its key and are taken (``plan.stage_overrides(own_roots=...)``); a run
+    that merely needs the stage keeps its `pipeline.*` for itself."""
     return override_key(override) == "pipeline" and str(override).split("=", 1)[1] == stage \
-        or override_root(override) in STAGE_INHERITED_ROOTS or is_non_identity(override)
+        or override_root(override) in STAGE_INHERITED_ROOTS or override_root(override) in key_roots \
+        or is_non_identity(override)
+
+
+def key_roots(key_parts) -> frozenset[str]:
+    """The config roots of a stage's ``pipeline.key_parts`` (`scale.batch_size` -> `scale`)."""
+    return frozenset(str(part).split(".", 1)[0] for part in key_parts)

@@ -30,6 +30,7 @@ from ulrzoo.config.identity import (  # noqa: F401  (re-exported: the plan holds
     in_folder_name,
     in_identity,
     is_non_identity,
+    override_key,
     override_root,
 )
 from ulrzoo.core.errors import ConfigError
@@ -146,9 +147,13 @@ class StagePlan:
 STAGE_FORMAT = 2  # bump when stage artifacts change meaning: every key changes with it (2: PIL-exact degradation)
 
 
-def stage_overrides(run_overrides, stage: str) -> list[str]:
-    """The overrides a stage is composed with: the run's inherited ones, the stage, one device."""
-    kept = [str(o) for o in run_overrides if override_root(o) in STAGE_INHERITED_ROOTS]
+def stage_overrides(run_overrides, stage: str, own_roots=frozenset()) -> list[str]:
+    """The overrides a stage is composed with: the run's inherited ones, the stage, one device.
+
+    ``own_roots`` (a stage run by name: the roots of its key parts, ``identity.key_roots``): the stage's own
+    recipe settings are kept too (`pipeline.weights.adv=0`), all but the `+pipeline=` choice itself."""
+    kept = [str(o) for o in run_overrides if override_root(o) in STAGE_INHERITED_ROOTS
+            or (override_root(o) in own_roots and override_key(o) != "pipeline")]
     # A stage trains on one device: a DDP launch inside a run's stage resolution would re-enter it.
     return kept + [f"+pipeline={stage}", "trainer.devices=1"]
 

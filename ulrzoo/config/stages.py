@@ -53,9 +53,13 @@ def ensure_stage(
     train: Callable[[DictConfig, Path], dict],
     retrain: bool = False,
     needed_by: str = "",
+    own_roots: frozenset[str] = frozenset(),
 ) -> StageRecord:
-    """Return the cached stage, training it first (under a lock) when it is missing or `retrain` is set."""
-    overrides = stage_overrides(run_overrides, stage)
+    """Return the cached stage, training it first (under a lock) when it is missing or `retrain` is set.
+
+    ``own_roots``: for a stage run by name, the roots of its key parts whose overrides it takes as its own
+    (``plan.stage_overrides``)."""
+    overrides = stage_overrides(run_overrides, stage, own_roots)
     cfg = compose(overrides)
     validate(cfg, overrides)  # a config the stage cannot run fails here, before its folder exists
     key = stage_key(cfg)

@@ -348,6 +348,44 @@ def check_weights(cfg: DictConfig, plan: Plan | None = None, parts: tuple[str, .
     return needs
 
 
+# Keys whose value is a pretrained file (or folder) a part loads when it is built: PART_INIT_KEYS of every part,
+# the RADIO clone, the image metrics' backbones.
+FILE_KEYS = ("checkpoint", "encoder_weights", "weights", "repo_dir", "lpips_weights", "fid_weights")
+
+
+def _explicit_files(node: DictConfig, out: dict[str, str]) -> None:
+    """``full key -> path`` of every FILE_KEYS value under ``node`` given as a literal path (an override such
+    as ``seg.checkpoint=PATH``), not through ``${ulrzoo_weight:...}`` (check_weights looks those up)."""
+    raw = OmegaConf.to_container(node, resolve=False)
+    for key, value in raw.items():
+        if key in FILE_KEYS and isinstance(value, str) and value.strip() and not OmegaConf.is_interpolation(node, key):
+            out[node._get_full_key(key)] = value
+        elif isinstance(value, dict) or (isinstance(value, str) and OmegaConf.is_interpolation(node, key)
+                                         and "ulrzoo_weight" not in value):
+            try:
+                child = node[key]  # a linked node (afe: ${scale.agglomerative}) is checked where it lives
+            except Exception:  # noqa: BLE001  (a value that does not resolve is check_values' to report)
+                continue
+            if isinstance(child, DictConfig):
+                _explicit_files(child, out)
+
+
+def check_init_files(cfg: DictConfig, plan: Plan | None = None) -> None:
+    """An explicitly given pretrained file (``seg.checkpoint=PATH``) must exist, before any stage trains: the
+    part would otherwise fail to build only once its stage is reached."""
+    found: dict[str, str] = {}
+    for part in (plan or Plan.from_config(cfg)).config_parts:
+        node = cfg.get(part)
+        if isinstance(node, DictConfig):
+            _explicit_files(node, found)
+    missing = {k: v for k, v in found.items() if not Path(v).expanduser().exists()}
+    if missing:
+        shown = "; ".join(f"{k}={v}" for k, v in missing.items())
+        raise ConfigError(f"{shown}: no such file ({'they are' if len(missing) > 1 else 'it is'} read when the "
+                          "part is built): give an existing file, or drop the override to use the registry's file "
+                          "(ulrzoo weights <the run's overrides> lists them)")
+
+
 def validate(cfg: DictConfig, overrides=()) -> Plan:
     """Fail before any work on combinations that cannot run, naming the keys; returns the run's plan."""
     check_overrides(cfg, overrides)
@@ -369,5 +407,6 @@ def validate(cfg: DictConfig, overrides=()) -> Plan:
         factor = hr // plan.sr_in
         if factor & (factor - 1):
             raise ConfigError(f"scale.hr/scale.sr_in = {factor} must be a power of two for the RRDB generator")
+    check_init_files(cfg, plan)
     check_weights(cfg, plan)  # last: only a config that can run needs its files
     return plan

@@ -92,8 +92,8 @@ def export_file(model: FrameModel, fmt: str, path: str | os.PathLike, source: st
     if fmt not in FORMATS:
         raise ConfigError(f"format={fmt}: choose one of {', '.join(FORMATS)}")
     example = torch.zeros(2, *model.input_shape, dtype=torch.uint8)   # batch 2: the batch axis stays free
-    with torch.no_grad():
-        data = _WRITERS[fmt](model.eval(), example, metadata(model, source))
+    with torch.no_grad():   # the export form: every resize as fixed matrices (frame_model's docstring says why)
+        data = _WRITERS[fmt](model.export_form().eval(), example, metadata(model, source))
     return atomic_write_bytes(path, data)
 
 
@@ -158,11 +158,12 @@ class TorchRunner(Runner):
         return [o.numpy() for o in outputs]
 
 
-def load_runner(path: str | os.PathLike, threads: int | None = None) -> Runner:
-    """The runner of an exported file, by its suffix (.onnx, .ts, .pt2)."""
+def load_runner(path: str | os.PathLike, threads: int | None = None, fmt: str | None = None) -> Runner:
+    """The runner of an exported file, by its suffix (.onnx, .ts, .pt2), or of a ``fmt`` file of any name (an
+    export's unchecked file, which no suffix may pass off as a result)."""
     path = Path(path)
-    fmt = next((f for f, suffix in FORMATS.items() if path.suffix == suffix), None)
-    if fmt is None:
+    fmt = fmt or next((f for f, suffix in FORMATS.items() if path.suffix == suffix), None)
+    if fmt not in FORMATS:
         raise ConfigError(f"{path}: not an exported model (expected {', '.join(FORMATS.values())}); write one with "
                           "`ulrzoo export ckpt=... format=onnx out=PATH`")
     if not path.is_file():

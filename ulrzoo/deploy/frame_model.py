@@ -10,17 +10,26 @@ The upsampling is matrix products, not an ONNX ``Resize``: ``Resize`` with ``cub
 kernel but neither its fixed-point coefficients nor its 8-bit rounding between the two passes, so it drifts
 from the chain the networks were trained on. The matrices reproduce ``ulrzoo.data.degrade.upsample_input``
 exactly (float64 holds PIL's integer arithmetic exactly), in every backend.
+
+The exported file holds the model's ``export_form()``: PP's upsampler (torch's antialiased bicubic, which has no
+ONNX operator) as fixed matrices too. They are torch's own kernel applied to unit vectors (a resize is linear), so
+they equal ``F.interpolate`` to float64 rounding; the parity check compares the file with the eager model, which
+keeps torch's kernel.
 """
 
 from __future__ import annotations
 
+import copy
+
 import torch
 from torch import Tensor, nn
+from torch.nn import functional as F
 
 from ulrzoo.core.errors import ConfigError
 from ulrzoo.data.degrade import _clip8, _pil_coeffs
 from ulrzoo.inference.checkpoint import LoadedModel
 from ulrzoo.inference.model import ULRModel
+from ulrzoo.models.sr import BicubicUpsampler
 
 OUTPUTS = ("labels", "logits", "sr")
 
@@ -63,6 +72,50 @@ class FrameModel(nn.Module):
         sr, logits = self.model(self.network_input(frame))
         named = {"labels": logits.argmax(dim=1).to(torch.uint8), "logits": logits, "sr": sr}
         return tuple(named[o] for o in self.outputs)
+
+    def export_form(self) -> FrameModel:
+        """This graph with PP's antialiased upsampler as fixed matrices (what the export writers trace); the
+        same weights, shared, and ``self`` unchanged. ``self`` when there is nothing to replace."""
+        sr = _export_sr(self.model.sr, self.model.sr_in_size or self.lr_size)
+        if sr is self.model.sr:
+            return self
+        # Shallow copies with their own module dicts: setting `.sr` on a plain copy would write into the
+        # module dict it shares with the original.
+        ulr = copy.copy(self.model)
+        ulr.__dict__["_modules"] = {**self.model._modules, "sr": sr}
+        frame = copy.copy(self)
+        frame.__dict__["_modules"] = {**self._modules, "model": ulr}
+        return frame
+
+
+def resize_matrix(n_in: int, n_out: int, antialias: bool = True) -> Tensor:
+    """(n_out, n_in) float64: torch's bicubic resize (align_corners=False) of one axis as a matrix, made by
+    resizing the unit vectors with ``F.interpolate`` itself."""
+    eye = torch.eye(n_in, dtype=torch.float64).reshape(n_in, 1, 1, n_in)
+    out = F.interpolate(eye, size=(1, int(n_out)), mode="bicubic", align_corners=False, antialias=antialias)
+    return out.reshape(n_in, n_out).T.contiguous()
+
+
+class FixedResize(nn.Module):
+    """A square bicubic resize n_in -> n_out as two float64 matrix products (ONNX: MatMul on constants; int8
+    quantization leaves float64 nodes alone, as it does the frame's upsampling)."""
+
+    def __init__(self, n_in: int, n_out: int, antialias: bool = True, clamp: bool = False) -> None:
+        super().__init__()
+        matrix = resize_matrix(n_in, n_out, antialias)
+        self.register_buffer("rows", matrix, persistent=False)
+        self.register_buffer("cols", matrix.T.contiguous(), persistent=False)
+        self.clamp = clamp
+
+    def forward(self, x: Tensor) -> Tensor:
+        y = torch.matmul(torch.matmul(self.rows, x.to(torch.float64)), self.cols)
+        return (y.clamp(0.0, 1.0) if self.clamp else y).to(x.dtype)
+
+
+def _export_sr(sr: nn.Module, in_size: int) -> nn.Module:
+    if isinstance(sr, BicubicUpsampler):        # PP: torch's antialiased bicubic, clamped
+        return FixedResize(in_size, sr.out_size, antialias=True, clamp=True)
+    return sr
 
 
 def frame_model(loaded: LoadedModel, outputs: tuple[str, ...] = ("labels",)) -> FrameModel:

@@ -13,6 +13,7 @@ Two formats are read:
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -62,7 +63,33 @@ def _load_strict(part: nn.Module, state: Mapping, what: str, path: Path) -> None
     try:
         part.load_state_dict(state, strict=True)
     except RuntimeError as err:
-        raise CheckpointFormatError(f"{path}: the {what} weights do not fit the network its config builds: {err}") from err
+        # One line of bounded length: torch's message lists every key (11 kB for a renamed DeepLab).
+        raise CheckpointFormatError(f"{path}: the {what} weights do not fit the network its config builds: "
+                                    f"{_misfit(err)}") from err
+
+
+def _misfit(err: RuntimeError, shown: int = 3, limit: int = 800) -> str:
+    """torch's load_state_dict message on one bounded line: each key list as its count and first few keys, the
+    first size mismatches, and any hint a model added (DFormer's stage norms) as it is."""
+    lines = [line.strip() for line in str(err).splitlines() if line.strip()]
+    if lines and lines[0].startswith("Error(s) in loading state_dict"):
+        lines = lines[1:]
+    out, mismatches = [], []
+    for line in lines:
+        head, sep, rest = line.partition(" in state_dict: ")
+        if sep:
+            keys = re.findall(r'"([^"]*)"', rest)
+            listed = ", ".join(keys[:shown]) + (", ..." if len(keys) > shown else "")
+            out.append(f"{len(keys)} {head.lower().replace('key(s)', 'keys')} ({listed})")
+        elif line.startswith("size mismatch for"):
+            mismatches.append(line.rstrip("."))
+        else:
+            out.append(line)
+    if mismatches:
+        out.append(f"{len(mismatches)} size mismatches ({'; '.join(mismatches[:2])}"
+                   f"{'; ...' if len(mismatches) > 2 else ''})")
+    text = "; ".join(out)
+    return text if len(text) <= limit else text[:limit] + " ..."
 
 
 def _from_run_file(path: Path, obj: Mapping) -> LoadedModel:
@@ -198,6 +225,11 @@ def load_checkpoint(path: str | Path) -> LoadedModel:
     path = Path(path)
     if path.is_dir():
         path = _weights_of_run_folder(path)
+    if path.suffix.lower() == ".onnx" and path.is_file():   # an exported graph: torch.load's "re-export it" is wrong
+        raise CheckpointFormatError(
+            f"{path} is an exported ONNX graph, not an ulrzoo model file: pass the run it was exported from "
+            "(its folder or weights.pt; predict's backend=onnx exports and runs that run's ONNX graph itself), "
+            "or run this file with onnxruntime (onnxruntime.InferenceSession)")
     obj = safe_torch_load(path, hint=MODEL_FILE_HINT)  # not training: retrain=true is no remedy here
     fmt = obj.get("format") if isinstance(obj, Mapping) else None
     if fmt == RUN_FORMAT:

@@ -48,6 +48,8 @@ def load_predictor(ckpt: str | Path, device: str | torch.device = "cpu", backend
         raise ValueError(f"predict: {err}") from err
     if loaded.seg is None:
         raise ValueError(f"predict: {loaded.path} is an SR-only model ({loaded.pipeline}); predict needs a segmenter")
+    if threads < 0:   # torch's own error would name set_num_threads, not the setting
+        raise ValueError(f"predict: threads={threads}: must be >= 0 (0: the backend's default)")
     if threads:
         torch.set_num_threads(threads)
     if backend != "eager" or precision != "fp32":
@@ -102,10 +104,40 @@ def write_outputs(out_dir: Path, name: str, result: Mapping[str, np.ndarray], sa
     return written
 
 
+_WIDE_MODES = ("I;16", "I;16B", "I;16L", "I;16N", "I")   # Pillow's 16-bit (and 32-bit) single-channel modes
+
+
+def _is_16_bit(img: Image.Image) -> bool:
+    """A 16-bit image: single-channel I;16 (Pillow would clip it to 255 on convert("RGB")), or a 16-bit RGB(A) PNG
+    (RGB;16B: Pillow keeps the high byte, a truncation rather than the scale below)."""
+    rawmode = next((str(t.args) for t in getattr(img, "tile", None) or [] if isinstance(t.args, str)), "")
+    return img.mode in _WIDE_MODES or ";16" in rawmode
+
+
+def to_rgb8(path: Path, img: Image.Image) -> Image.Image:
+    """An RGB uint8 image. 16 bits per channel are scaled to 8 (round(v * 255 / 65535)), never clipped:
+    a 16-bit PNG is decoded at full depth (OpenCV), its alpha dropped, a grey one repeated over RGB."""
+    if not _is_16_bit(img):
+        return img.convert("RGB")
+    import cv2
+
+    array = cv2.imdecode(np.frombuffer(path.read_bytes(), np.uint8), cv2.IMREAD_UNCHANGED)
+    if array is None:
+        raise ValueError(f"predict: cannot decode the 16-bit image {path}")
+    if array.ndim == 3:
+        array = cv2.cvtColor(array, cv2.COLOR_BGRA2RGB if array.shape[2] == 4 else cv2.COLOR_BGR2RGB)
+    else:
+        array = np.repeat(array[..., None], 3, axis=2)
+    if array.dtype != np.uint16:
+        raise ValueError(f"predict: {path} has {array.dtype} samples; expected 8 or 16 bits per channel")
+    scaled = np.rint(array.astype(np.float64) * (255.0 / 65535.0)).astype(np.uint8)
+    return Image.fromarray(np.ascontiguousarray(scaled), "RGB")
+
+
 def _open_image(path: Path) -> Image.Image:
     try:
         with Image.open(path) as img:
-            return img.convert("RGB")
+            return to_rgb8(path, img)
     except OSError as err:
         raise ValueError(f"predict: cannot read image {path}: {err}") from err
 

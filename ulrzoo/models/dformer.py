@@ -11,7 +11,7 @@ Structure (official names in brackets):
 - two stems, RGB 3 -> C0/2 -> C0 and depth 1 -> C0/4 -> C0/2, two stride-2 3x3 convs each
   [downsample_layers[0], downsample_layers_e[0]]; then per stage a BN + stride-2 3x3 conv for
   both branches [downsample_layers[i], downsample_layers_e[i]]: output strides 4/8/16/32.
-- blocks [stages[i][j]] in channels-last layout; the depth branch is half the RGB width and
+- blocks [`stages[i][j]`] in channels-last layout; the depth branch is half the RGB width and
   is rewritten by every block (the last block of stage 4 drops the depth update).
 - attention [attn]: RGB conv-modulation q * Linear(DWConv7x7(GELU(Linear x))); local
   enhancement of RGB by the depth branch through a DWConv7x7 gate; global awareness attention

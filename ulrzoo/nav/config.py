@@ -64,7 +64,11 @@ NAV_RULES: tuple[tuple[str, Rule], ...] = (
     ("protocol.targets", _subset(tuple(CLASS_NAMES[1:]), "class names")),
     ("protocol.starts", _subset(STARTS, "start kinds")),
     ("protocol.repeats", integer(1)), ("protocol.world_seed", integer(0, 2**32 - 1)),
+    ("paths.output_dir", Rule(lambda v: isinstance(v, str) and bool(v.strip()), "a folder (a non-empty path)")),
 )
+# The settings that make an episode what it is (with the model file and the trial): an episode file is reused only
+# when they match. protocol.targets/starts/repeats only choose which trials run; paths.output_dir is where they go.
+EPISODE_SETTINGS = ("engine", "algorithm", "robot", "world", "protocol.world_seed")
 
 
 # ---- composing -------------------------------------------------------------------------------------------

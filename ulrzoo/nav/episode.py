@@ -7,19 +7,24 @@ fraction (40%) of it. It is scored on the ground-truth labels of that frame; the
 
 from __future__ import annotations
 
+import json
 import math
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from omegaconf import DictConfig, ListConfig, OmegaConf
 from PIL import Image
 
+from ulrzoo.config.validation import shown, unwritable
 from ulrzoo.core.errors import ConfigError
 from ulrzoo.core.io import atomic_write, atomic_write_json
 from ulrzoo.data.classes import CLASS_INDEX, CLASS_NAMES, PALETTE, colorize
 from ulrzoo.nav.algorithm import Navigator, Outcome, class_fraction
+from ulrzoo.nav.config import EPISODE_SETTINGS
 from ulrzoo.nav.engine import Pose, make_engine
 from ulrzoo.nav.robot import SimRobot, check_start, circle_hits
 from ulrzoo.nav.scoring import shortest_path, spl, success_viewpoints, temporal_consistency
@@ -62,6 +67,90 @@ def start_pose(world: World, start: str, seed: int, radius: float) -> Pose:
     raise RuntimeError(f"nav: no free {start} start found in plan {world.plan_seed}")
 
 
+def _leaves(value, prefix: str) -> dict[str, Any]:
+    """A config node as dotted leaf keys (``algorithm.max_steps``: 300), so that two keys can be compared key by key."""
+    if isinstance(value, DictConfig | ListConfig):
+        value = OmegaConf.to_container(value, resolve=True)
+    if isinstance(value, dict):
+        out: dict[str, Any] = {}
+        for k, v in value.items():
+            out.update(_leaves(v, f"{prefix}.{k}"))
+        return out
+    return {prefix: value}
+
+
+def episode_key(cfg, segmenter, target: str, start: str, seed: int) -> dict[str, Any]:
+    """What makes an episode what it is: the model file (its sha256; ``oracle`` for the ground truth), the settings
+    that change an episode (EPISODE_SETTINGS, and the render size they give this model) and the trial. Recorded in
+    every episode file; an episode is reused only under an equal key (JSON-normalised, so a file's key compares
+    equal to a fresh one)."""
+    settings: dict[str, Any] = {}
+    for k in EPISODE_SETTINGS:
+        settings.update(_leaves(OmegaConf.select(cfg, k), k))
+    key = {"model": getattr(segmenter, "sha256", None) or str(segmenter.name),
+           "render_size": int(cfg.render.size or segmenter.size), "settings": dict(sorted(settings.items())),
+           "trial": {"target": str(target), "start": str(start), "seed": int(seed)}}
+    return json.loads(json.dumps(key))
+
+
+def key_difference(made, asked: dict[str, Any]) -> str:
+    """Why an episode made under key ``made`` is not the episode ``asked`` for, in words ('' when it is)."""
+    if not isinstance(made, dict):
+        return "it records no key (made by an older ulrzoo, or not by ulrzoo nav)"
+    if made == asked:
+        return ""
+    why = []
+    if made.get("model") != asked["model"]:
+        why.append(f"another model ({str(made.get('model'))[:12]}, not {asked['model'][:12]})")
+    if made.get("trial") != asked["trial"]:
+        why.append(f"another trial ({made.get('trial')})")
+    if made.get("render_size") != asked["render_size"]:
+        why.append(f"render size {made.get('render_size')} (now {asked['render_size']})")
+    old = made.get("settings") if isinstance(made.get("settings"), dict) else {}
+    new = asked["settings"]
+    changed = [k for k in sorted(set(old) | set(new)) if old.get(k, "<unset>") != new.get(k, "<unset>")]
+    if changed:
+        listed = ", ".join(f"{k}={shown(old.get(k, '<unset>'), compact=True)} (now "
+                           f"{shown(new.get(k, '<unset>'), compact=True)})" for k in changed[:3])
+        why.append("other settings: " + listed + (f" and {len(changed) - 3} more" if len(changed) > 3 else ""))
+    return "; ".join(why) or "another key"
+
+
+def read_episode(path: Path, key: dict[str, Any]) -> tuple[dict[str, Any] | None, str]:
+    """(the episode record at ``path`` if it was made under ``key``, else None; why not, '' when there is no file).
+    A torn or unreadable file is no episode: the caller runs it again and replaces it."""
+    if not path.is_file():
+        return None, ""
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, ValueError) as err:   # ValueError: JSONDecodeError and UnicodeDecodeError
+        return None, f"it is unreadable ({type(err).__name__}: {str(err).splitlines()[0][:80]}), torn by a kill?"
+    if not isinstance(record, dict):
+        return None, "it is not an episode record (a JSON object)"
+    why = key_difference(record.get("key"), key)
+    return (None, f"it is another episode: {why}") if why else (record, "")
+
+
+def check_out(folder: Path, setting: str = "out") -> Path:
+    """``folder`` can be created and written (probed with a throw-away file in its nearest existing folder), or one
+    ConfigError naming it: before any episode runs, not after."""
+    folder = Path(folder)
+    why = unwritable(folder)
+    if why is None:
+        probe = folder.absolute()
+        while not probe.exists() and probe != probe.parent:
+            probe = probe.parent
+        try:
+            with tempfile.TemporaryFile(dir=probe):
+                pass
+        except OSError as err:
+            why = err.strerror or type(err).__name__
+    if why:
+        raise ConfigError(f"nav: cannot write to {folder.absolute()} ({setting}=): {why}; choose another {setting}= "
+                          "or make it writable")
+    return folder
+
+
 def run_episode(segmenter, cfg, target: str, start: str = "corridor", seed: int = 0,
                 world: World | None = None) -> Episode:
     """One episode of ``target`` from ``start`` with the protocol's repeat ``seed`` (it perturbs the
@@ -100,6 +189,7 @@ def run_episode(segmenter, cfg, target: str, start: str = "corridor", seed: int 
     model_s = sum(lk.model_seconds for lk in outcome.looks)
     tc = temporal_consistency([lk.pred for lk in outcome.looks], [lk.truth for lk in outcome.looks])
     record = {
+        "key": episode_key(cfg, segmenter, target, start, seed),
         "target": target, "start": start, "seed": int(seed), "segmenter": segmenter.name,
         "world": {"plan_seed": world.plan_seed, "layout_seed": world.layout_seed, "rooms": len(world.rooms),
                   "pieces": [p.cls for p in world.pieces]},

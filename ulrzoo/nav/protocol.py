@@ -2,10 +2,13 @@
 
 The paper's navigation protocol for each model: 4 targets x 2 starts x 5 repeats = 40 trials (conf/nav
 ``protocol``), each repeat a seeded perturbation of the furniture layout and the start pose. Per model it
-writes ``<out>/<name>/episodes/<target>-<start>-seed<r>.json`` (an episode already there is reused: a killed
-evaluation resumes) and ``<out>/<name>/results.json``: success rate, SPL, mean steps, temporal
-consistency, time per episode split into render / model / planning, per target and per start.
-``ckpt=oracle`` scores the ground-truth segmentation (the algorithm's ceiling).
+writes ``<out>/<name>-<sha8>/episodes/<target>-<start>-seed<r>.json`` (``<sha8>``: the model file's sha256, so
+two models never share a folder) and ``<out>/<name>-<sha8>/results.json``: success rate, SPL, mean steps,
+temporal consistency, time per episode split into render / model / planning, per target and per start.
+An episode file there already is reused (a killed evaluation resumes) only when its key (episode.episode_key:
+the model file, the settings that change an episode, the trial) is this one's; a torn file, or one made under
+another key, is run again and replaced. ``ckpt=oracle`` (folder ``oracle``) scores the ground-truth segmentation
+(the algorithm's ceiling).
 """
 
 from __future__ import annotations
@@ -20,8 +23,8 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from ulrzoo import __version__
-from ulrzoo.core.io import atomic_write_json, sha256_file
-from ulrzoo.nav.episode import run_episode
+from ulrzoo.core.io import atomic_write_json
+from ulrzoo.nav.episode import episode_key, read_episode, run_episode
 from ulrzoo.nav.segmenter import load_segmenter
 
 log = logging.getLogger(__name__)
@@ -71,23 +74,40 @@ def model_name(ckpt: str, model) -> str:
     return str(zoo or f"{model.pipeline}-{model.seg_name}")
 
 
-def evaluate_model(ckpt: str, cfg, out: Path, device: str = "cpu") -> Path:
+def model_folder(name: str, segmenter) -> str:
+    """The folder of one model's evaluation: ``<name>-<first 8 of its file's sha256>`` (two runs whose folders share
+    a last name, or two seeds of one zoo entry, stay apart), ``oracle`` for the ground truth."""
+    sha = getattr(segmenter, "sha256", None)
+    return f"{name}-{sha[:8]}" if sha else str(name)
+
+
+def planned_trials(cfg) -> int:
+    return len(cfg.protocol.targets) * len(cfg.protocol.starts) * int(cfg.protocol.repeats)
+
+
+def evaluate_model(ckpt: str, cfg, out: Path, device: str = "cpu", segmenter=None) -> Path:
     """The 40 trials of one model (or the oracle) -> results.json; returns its path. Each finished trial is a
-    status message (logging, INFO); a trial whose episode file is there already is reused."""
-    segmenter = load_segmenter(ckpt, device, int(cfg.render.oracle_size))
+    status message (logging, INFO); a trial whose episode file is there already, made under the same key, is
+    reused. ``segmenter``: the loaded model of ``ckpt`` (the command loads every model before the first trial)."""
+    if segmenter is None:
+        segmenter = load_segmenter(ckpt, device, int(cfg.render.oracle_size))
     model = None if ckpt == "oracle" else segmenter.loaded
     name = "oracle" if model is None else model_name(ckpt, model)
-    folder = out / name
-    episodes = []
+    folder = out / model_folder(name, segmenter)
+    episodes, reused = [], 0
     t0 = time.perf_counter()
     for target in cfg.protocol.targets:
         for start in cfg.protocol.starts:
             for r in range(int(cfg.protocol.repeats)):
                 path = folder / "episodes" / f"{target}-{start}-seed{r}.json"
-                if path.is_file():
-                    episodes.append(json.loads(path.read_text()))
+                old, why = read_episode(path, episode_key(cfg, segmenter, str(target), str(start), r))
+                if old is not None:
+                    episodes.append(old)
+                    reused += 1
                     log.debug("%s: %s from %s (repeat %d): reusing %s", name, target, start, r, path)
                     continue
+                if why:
+                    log.warning("%s: running %s again: %s", name, path, why)
                 record = run_episode(segmenter, cfg, str(target), str(start), r).record
                 atomic_write_json(path, record)
                 episodes.append(record)
@@ -95,15 +115,14 @@ def evaluate_model(ckpt: str, cfg, out: Path, device: str = "cpu") -> Path:
                          "success" if record["success"] else "failure", record["stop_reason"], record["steps"])
     results = {
         "nav": {"ckpt": str(ckpt), "name": name, "zoo": None if model is None else name,
-                "model_sha256": None if model is None else sha256_file(model.path),
+                "model_sha256": getattr(segmenter, "sha256", None),
                 "run": {} if model is None else dict(model.run), "privacy": bool(segmenter.privacy),
                 "render_size": int(cfg.render.size or segmenter.size),
                 **{k: OmegaConf.to_container(cfg[k], resolve=True)
                    for k in ("protocol", "algorithm", "robot", "world", "engine")},
+                "trials": {"planned": planned_trials(cfg), "ran": len(episodes) - reused, "reused": reused},
                 "ulrzoo_version": __version__},
         "summary": summarize(episodes),
         "wall_seconds": round(time.perf_counter() - t0, 2),
     }
     return atomic_write_json(folder / "results.json", results)
-
-

@@ -17,6 +17,7 @@ import torch
 from torch import nn
 
 from ulrzoo.core.errors import ConfigError
+from ulrzoo.core.io import sha256_file
 from ulrzoo.data.classes import CLASS_NAMES
 from ulrzoo.data.degrade import Degradation
 from ulrzoo.inference.checkpoint import load_checkpoint
@@ -37,6 +38,7 @@ class OracleSegmenter:
     name = "oracle"
     privacy = True
     class_names = CLASS_NAMES
+    sha256 = None   # no model file
 
     def __init__(self, size: int = 64, lr_size: int = 16) -> None:
         self.size = int(size)
@@ -52,6 +54,7 @@ class ModelSegmenter:
 
     def __init__(self, path: str | Path, device: str = "cpu") -> None:
         self.loaded = load_checkpoint(path)
+        self.sha256 = sha256_file(self.loaded.path)   # which model file: an episode is reused only for the same one
         if self.loaded.seg is None:
             raise ConfigError(f"nav: {self.loaded.path} is an SR-only model ({self.loaded.pipeline}); navigation "
                               "needs a segmenter")
@@ -98,4 +101,7 @@ def load_segmenter(ckpt: str, device: str = "cpu", oracle_size: int = 64):
     """``oracle`` -> OracleSegmenter; anything else -> ModelSegmenter of that model file / run folder."""
     if str(ckpt) == "oracle":
         return OracleSegmenter(size=oracle_size)
-    return ModelSegmenter(ckpt, device=device)
+    try:
+        return ModelSegmenter(ckpt, device=device)
+    except FileNotFoundError as err:   # a path that is no model: the user's to fix (the message says what is wanted)
+        raise ConfigError(f"nav: ckpt={ckpt}: {err}") from None

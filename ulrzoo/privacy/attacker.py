@@ -7,6 +7,7 @@ are ``ulrzoo attack`` (``ulrzoo/cli/attack.py``)."""
 from __future__ import annotations
 
 import logging
+import math
 import time
 from pathlib import Path
 
@@ -15,7 +16,7 @@ import torch
 from PIL import Image
 
 from ulrzoo.config.compose import compose
-from ulrzoo.config.validation import check_weights
+from ulrzoo.config.validation import check_weights, unwritable
 from ulrzoo.core.errors import ConfigError
 from ulrzoo.core.io import atomic_torch_save, atomic_write_json
 from ulrzoo.data.degrade import upsample_input
@@ -39,11 +40,33 @@ def parse(argv: list[str]) -> dict:
         raise ConfigError(f"data={args['data']}: the attack trains on the built-in set's train split "
                           "(data=privacy_synthetic); a user folder is for evaluation only")
     for key in ("lr_size", "hr", "sr_in", "steps", "num", "batch", "crop", "seed"):
-        try:
-            args[key] = int(args[key])
-        except (TypeError, ValueError):
-            raise ConfigError(f"{key}={args[key]}: expected an integer") from None
+        value, low = args[key], 0 if key == "seed" else 1   # steps=0 would write an untrained attacker
+        whole = isinstance(value, int) or (isinstance(value, float) and value.is_integer())
+        if isinstance(value, bool) or not whole or int(value) < low:
+            raise ConfigError(f"{key}={value}: expected an integer >= {low}")
+        args[key] = int(value)
+    for key, low_open in (("lr", True), ("l1", False), ("percep", False)):
+        value = args[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+                or value < 0 or (low_open and value == 0):
+            raise ConfigError(f"{key}={value}: expected a number {'> 0' if low_open else '>= 0'}")
+    if args["l1"] == 0 and args["percep"] == 0:
+        raise ConfigError("l1=0 percep=0: the attacker needs a loss term (set l1 or percep above 0)")
+    factor, rest = divmod(args["hr"], args["sr_in"])
+    if rest or factor & (factor - 1):
+        raise ConfigError(f"hr={args['hr']} sr_in={args['sr_in']}: hr must be sr_in times a power of two "
+                          "(the RRDB generator upsamples by 2 per step)")
+    args["out"] = str(out_dir(args))
     return args
+
+
+def out_dir(args: dict) -> Path:
+    """``out``, else ``<paths.output_dir>/privacy/attack-lr<lr_size>-<scale>`` (paths.output_dir: $ULRZOO_OUTPUT
+    or outputs, as for runs)."""
+    if args.get("out"):
+        return Path(args["out"])
+    root = (args.get("paths") or {}).get("output_dir") or "outputs"
+    return Path(root) / "privacy" / f"attack-lr{args['lr_size']}-{args['scale']}"
 
 
 def attack_overrides(args: dict) -> list[str]:
@@ -66,6 +89,10 @@ def training_pairs(cfg, num: int, size: int) -> tuple[torch.Tensor, torch.Tensor
 
 
 def train(args: dict) -> Path:
+    out_dir_ = Path(args["out"]) if args.get("out") else out_dir(args)
+    problem = unwritable(out_dir_)   # before the training data is made: a read-only out= costs nothing
+    if problem:
+        raise ConfigError(f"out={out_dir_}: {problem}; choose another out= (or paths.output_dir)")
     overrides = attack_overrides(args)
     cfg = compose(overrides)
     torch.manual_seed(int(args["seed"]))
@@ -108,16 +135,15 @@ def train(args: dict) -> Path:
             history.append({"step": step, "loss": float(loss.detach()), **{k: float(v.detach()) for k, v in terms.items()}})
             log.info(f"[attack lr{args['lr_size']}] step {step}/{steps} loss {history[-1]['loss']:.4f}")
     seconds = time.perf_counter() - started
-    out_dir = Path(args["out"] or Path("outputs") / "privacy" / f"attack-lr{args['lr_size']}-{args['scale']}")
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir_.mkdir(parents=True, exist_ok=True)
     state = {k: v.detach().cpu() for k, v in sr.state_dict().items()}
-    atomic_torch_save(out_dir / "weights.pt", run_weights_file({"sr": state}, cfg, overrides))
+    atomic_torch_save(out_dir_ / "weights.pt", run_weights_file({"sr": state}, cfg, overrides))
     results = {"attack": {"lr_size": int(args["lr_size"]), "scale": args["scale"], "hr": int(args["hr"]),
                           "sr_in": int(args["sr_in"]), "steps": steps, "batch": batch, "crop": crop,
                           "train_images": int(args["num"]),
                           "loss_weights": {"l1": float(args["l1"]), "percep": float(args["percep"])},
                           "history": history, "seconds": {"total": seconds, "data": prep_s},
                           "weights": "weights.pt", "overrides": overrides}}
-    path = atomic_write_json(out_dir / "results.json", results)
+    path = atomic_write_json(out_dir_ / "results.json", results)
     print(f"results: {path}")
     return path

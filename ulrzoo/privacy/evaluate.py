@@ -79,7 +79,7 @@ def model_row(ckpt: str, samples: Sequence[PrivacySample], source: str, device: 
     path = Path(str(ckpt))
     folder = (path if path.is_dir() else path.parent).resolve()
     row = Row(source, int(loaded.lr_size), model=str(ckpt), model_dir=str(folder),
-              label=label or loaded.run.get("zoo") or path.name)
+              label=label or loaded.run.get("zoo") or (folder.name if path.name == "weights.pt" else path.name))
     for s in samples:
         if loaded.model.seg is not None:
             out = infer(s.rgb)

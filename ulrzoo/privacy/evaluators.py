@@ -126,7 +126,13 @@ def build(names: Sequence[str], configured: Mapping[str, Mapping[str, Any]], out
     built = []
     for name in names:
         settings = {k: v for k, v in (configured.get(name) or {}).items() if not str(k).startswith("_")}
-        ev = classes[name].build(settings, out)
+        try:
+            ev = classes[name].build(settings, out)
+        except ConfigError:
+            raise
+        except (TypeError, ValueError) as err:   # a value of the wrong type: one line naming the evaluator's keys
+            given = " ".join(f"evaluator.{name}.{k}={v}" for k, v in settings.items())
+            raise ConfigError(f"evaluator={name}: its settings do not fit ({err}); check {given}") from None
         ev.name = name
         built.append(ev)
     return built

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from PIL import Image
 
+from ulrzoo.core.errors import ConfigError
 from ulrzoo.data.synthetic import render_scene
 from ulrzoo.privacy import items
 
@@ -101,7 +102,9 @@ class PrivacySynthetic:
 
     def __init__(self, split: str = "test", num: int | None = None, seed: int = 0, size: int = SIZE) -> None:
         if split not in SPLIT_SEEDS:
-            raise ValueError(f"privacy_synthetic: split must be one of {sorted(SPLIT_SEEDS)}, got {split!r}")
+            raise ConfigError(f"data.split={split}: expected one of {', '.join(sorted(SPLIT_SEEDS))}")
+        if num is not None and int(num) < 1:
+            raise ConfigError(f"data.num={num}: expected a positive number of images (default: the paper's 130)")
         self.split, self.seed, self.size = split, int(seed), int(size)
         total = sum(PAPER_COUNTS.values())
         num = total if num is None else int(num)

@@ -12,7 +12,7 @@ import os
 from pathlib import Path
 
 from ulrzoo.report.collect import Stat
-from ulrzoo.report.tables import Cell, Column, Row, Table
+from ulrzoo.report.tables import OURS_ONLY, Cell, Column, Row, Table
 
 # Table 9 of the paper: success rate over 40 trials (4 targets x 2 starts x 5 repeats), as fractions.
 PAPER_TABLE9 = {"fjl-deep": 0.625, "mmtseg-df": 0.650, "ours": 0.850, "pp384-sam": 0.925}
@@ -20,7 +20,31 @@ ROWS = (("fjl-deep", "FJL-Deep"), ("mmtseg-df", "MMT-Seg-DF"), ("ours", "Ours"),
         ("pp384-sam", "PP-SAM-384 (full-resolution frames)"), ("oracle", "Oracle (ground-truth segmentation)"))
 COLUMNS = (Column("success", "success"), Column("spl", "SPL", diff=False),
            Column("mean_steps", "steps", 1, diff=False), Column("temporal_consistency", "temp. consistency", diff=False),
-           Column("seconds_per_episode", "s/episode", 1, diff=False))
+           Column("seconds_per_episode", "s/episode", 1, diff=False),
+           Column("trials", "trials", 0, **OURS_ONLY))   # what each row's numbers are over (the protocol may be cut)
+PAPER_PROTOCOL = (4, 2, 5)   # targets x starts x repeats
+
+
+def _count(n: int, word: str) -> str:
+    return f"{n} {word}" + ("" if n == 1 else "s")
+
+
+def _trials(r: dict) -> int:
+    n = r["summary"].get("trials")
+    return int(n) if isinstance(n, int | float) else 0
+
+
+def _protocol_text(r: dict) -> str:
+    """How many trials an evaluation ran, of which protocol: ``8 trials (4 targets x 2 starts x 1 repeat)``, or
+    ``1 of 40 trials (...)`` when fewer ran than its protocol holds."""
+    n, p = _trials(r), r["nav"].get("protocol")
+    try:
+        shape = (len(p["targets"]), len(p["starts"]), int(p["repeats"]))
+    except (KeyError, TypeError, ValueError):
+        return _count(n, "trial")   # an evaluation that records no protocol
+    planned = shape[0] * shape[1] * shape[2]
+    done = _count(n, "trial") if n == planned else f"{n} of {_count(planned, 'trial')}"
+    return f"{done} ({_count(shape[0], 'target')} x {_count(shape[1], 'start')} x {_count(shape[2], 'repeat')})"
 
 
 def is_nav_results(raw) -> bool:
@@ -52,7 +76,10 @@ def _value(summary: dict, key: str) -> float | None:
 
 
 def table9(results: list[dict]) -> Table:
-    """Table 9 with our numbers (one evaluation per row: ``n`` counts evaluations, not trials) beside the paper's."""
+    """Table 9 with our numbers (one evaluation per row: ``n`` counts evaluations, not trials) beside the paper's.
+    An evaluation with no trial (an empty summary) is no row: it is named in the notes."""
+    empty = [r for r in results if _trials(r) < 1]
+    results = [r for r in results if _trials(r) >= 1]
     by_name: dict[str, list[dict]] = {}
     for r in results:
         by_name.setdefault(str(r["nav"].get("zoo") or r["nav"].get("name")), []).append(r)
@@ -61,20 +88,29 @@ def table9(results: list[dict]) -> Table:
     for key, label in ROWS + tuple((k, k) for k in sorted(by_name) if k not in known):
         runs = by_name.get(key, [])
         cells = {c.key: Cell(Stat.of([_value(r["summary"], c.key) for r in runs]),
-                             PAPER_TABLE9.get(key) if c.key == "success" else None) for c in COLUMNS}
+                             PAPER_TABLE9.get(key) if c.key == "success" and c.paper else None) for c in COLUMNS}
         data = sorted({str((r["nav"].get("run") or {}).get("data")) for r in runs if r["nav"].get("run")})
         scale = sorted({str((r["nav"].get("run") or {}).get("scale")) for r in runs if r["nav"].get("run")})
         rows.append(Row(label, key if key in PAPER_TABLE9 else None, cells, data=", ".join(data) or None,
                         scale=", ".join(scale) or None, runs=tuple(r["_path"] for r in runs if "_path" in r)))
-    trials = sorted({int(r["summary"]["trials"]) for r in results})
+    # what the numbers are over, as the evaluations recorded it (not the paper's protocol when it was cut)
+    ran = list(dict.fromkeys(_protocol_text(r) for r in results))
+    t, st, rep = PAPER_PROTOCOL
+    paper = f"{t * st * rep} trials ({t} targets x {st} starts x {rep} repeats)"
+    over = "; ".join(ran) if ran else "no trials"
+    if ran != [paper]:
+        over += f"; the paper: {t * st * rep} trials, {t} targets x {st} starts x {rep} repeats"
     caption = ("Object-goal navigation (paper Sec. 4.5, Algorithm 1): success rate over "
-               f"{'/'.join(map(str, trials)) or '40'} trials (4 targets x 2 starts x 5 repeats). Paper: a real robot "
+               f"{over}. Paper: a real robot "
                "in a real building; ours: the simulated MuJoCo house of ulrzoo.nav with models trained on "
                "data=simworld. The numbers are NOT comparable to the paper's; the difference column only shows the gap.")
     notes = ["SPL: success weighted by path length (Anderson et al. 2018), shortest path to the nearest success "
              "viewpoint.", "temp. consistency: share of pixels whose true class is unchanged between consecutive "
              "frames whose prediction is unchanged too (1.0 for the oracle).",
-             "s/episode: render + model + planning + world setup, mean over the trials."]
+             "s/episode: render + model + planning + world setup, mean over the trials.",
+             "trials: the trials each row's numbers are over (mean over its evaluations)."]
+    if empty:
+        notes.append(f"left out, no trial ran: {', '.join(str(r.get('_path') or r['nav'].get('name')) for r in empty)}")
     return Table("table9", "Table 9: object-goal navigation", COLUMNS, rows, caption, notes)
 
 

@@ -129,6 +129,25 @@ def _by_set(results: list[PrivacyResult]) -> dict[str, list[PrivacyResult]]:
     return groups
 
 
+def _model_lines(group: list[PrivacyResult], source: str) -> list[tuple[dict, str]]:
+    """The table lines of one set: {resolution: row} each, and the models they show when one line cannot hold
+    them all. Models at different resolutions share a line (Ours-8/16/32); two models at one resolution (two
+    seeds, two runs named alike) get a line each, named by their rows' labels. The same model evaluated again
+    counts once (its latest row)."""
+    by_res: dict[int, dict] = {}
+    for res in group:
+        for r in _rows_of(res, source):
+            by_res.setdefault(r["resolution"], {})[r.get("model_dir") or r.get("model") or r["key"]] = r
+    depth = max((len(v) for v in by_res.values()), default=1)
+    lines = [{k: list(v.values())[i] for k, v in by_res.items() if i < len(v)} for i in range(depth)]
+    if depth == 1:
+        return [(lines[0], "")]
+
+    def label(r: dict) -> str:
+        return r.get("label") or r["key"].partition("[")[2].rstrip("]")
+    return [(found, ", ".join(dict.fromkeys(label(r) for _, r in sorted(found.items())))) for found in lines]
+
+
 def _model_table(results: list[PrivacyResult], source: str, name: str, title: str, paper_numbers: dict,
                  paper_text: str) -> Table:
     resolutions = sorted({r["resolution"] for res in results for r in _rows_of(res, source)}, reverse=True) \
@@ -138,17 +157,17 @@ def _model_table(results: list[PrivacyResult], source: str, name: str, title: st
     for ev in _evaluators(results, with_paper=bool(paper_numbers)):
         paper = paper_numbers.get(PAPER_EVALUATOR.get(ev, ""), {})
         for label, group in (groups.items() if groups else [(None, [])]):
-            found = {r["resolution"]: r for res in group for r in _rows_of(res, source)}
-            if group and not found:
-                continue
-            if not any(ev in r["p_non"] for r in found.values()) and not paper:
-                continue
-            cells = {f"r{k}": Cell(_stat((found[k]["p_non"].get(ev) or {}).get("all")) if k in found else None,
-                                   paper.get(k)) for k in resolutions}
-            runs = tuple(found[k].get("model") or "" for k in sorted(found))
-            suffix = f" [{label}]" if len(groups) > 1 else ""
-            rows.append(Row(label=EVALUATOR_LABELS.get(ev, ev) + suffix, entry=None, cells=cells, data=label,
-                            runs=runs))
+            for found, models in _model_lines(group, source):
+                if group and not found:
+                    continue
+                if not any(ev in r["p_non"] for r in found.values()) and not paper:
+                    continue
+                cells = {f"r{k}": Cell(_stat((found[k]["p_non"].get(ev) or {}).get("all")) if k in found else None,
+                                       paper.get(k)) for k in resolutions}
+                runs = tuple(found[k].get("model") or "" for k in sorted(found))
+                suffix = (f" [{label}]" if len(groups) > 1 else "") + (f" ({models})" if models else "")
+                rows.append(Row(label=EVALUATOR_LABELS.get(ev, ev) + suffix, entry=None, cells=cells, data=label,
+                                runs=runs))
     cols = tuple(Column(f"r{r}", f"from {r}px") for r in resolutions)
     notes = _rules(results)
     models = sorted({f"{r['resolution']}px: {r.get('model')}" for res in results for r in _rows_of(res, source)})

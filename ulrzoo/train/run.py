@@ -21,7 +21,7 @@ from torch import nn
 
 from ulrzoo import __version__
 from ulrzoo.config.compose import compose
-from ulrzoo.config.identity import EXECUTION_SETTINGS, STAGE_INHERITED_ROOTS, stage_run_accepts
+from ulrzoo.config.identity import EXECUTION_SETTINGS, STAGE_INHERITED_ROOTS, key_roots, stage_run_accepts
 from ulrzoo.config.plan import Plan, stage_overrides
 from ulrzoo.config.stages import StageRecord, ensure_stage
 from ulrzoo.config.validation import ConfigError, validate
@@ -344,24 +344,25 @@ def stage_as_run(cfg: DictConfig, run_dir: str | Path, overrides: list[str]) -> 
     stage cache exactly as for the runs that need it, so a sweep trains it once; the run folder shows it
     (results.json, config.yaml, samples, grid; the weights stay in the cache, results.json points to them)."""
     run_dir = Path(run_dir)
-    ignored = [o for o in overrides if not stage_run_accepts(o, cfg.pipeline.name)]
+    own = key_roots(cfg.pipeline.key_parts)   # its own recipe's settings (pipeline.weights.*) are in its key
+    ignored = [o for o in overrides if not stage_run_accepts(o, cfg.pipeline.name, own)]
     if ignored:
         raise ConfigError(f"{ignored}: a stage run ({cfg.pipeline.name}) takes only the overrides its cache key "
-                          f"covers ({', '.join(sorted(STAGE_INHERITED_ROOTS))}); e.g. "
+                          f"covers ({', '.join(sorted(STAGE_INHERITED_ROOTS | own))}); e.g. "
                           f"scale.epochs.{cfg.pipeline.name}=N sets its length")
     with run_lock(run_dir) as waited:
         # the stage trains with its own trainer settings (one device: plan.stage_overrides), so a result is
         # judged against those, not against the devices the command asked for
-        stage_trainer = compose(stage_overrides(overrides, cfg.pipeline.name)).trainer
+        stage_trainer = compose(stage_overrides(overrides, cfg.pipeline.name, own)).trainer
         finished = _finished(cfg, run_dir, waited, stage_trainer)
         if finished is not None:
             return finished
-        return _show_stage(cfg, run_dir, overrides, stage_trainer)
+        return _show_stage(cfg, run_dir, overrides, stage_trainer, own)
 
 
-def _show_stage(cfg: DictConfig, run_dir: Path, overrides: list[str], stage_trainer) -> dict:
+def _show_stage(cfg: DictConfig, run_dir: Path, overrides: list[str], stage_trainer, own: frozenset[str]) -> dict:
     record = ensure_stage(cfg.pipeline.name, overrides, cfg.paths.cache_dir, train=execute,
-                          retrain=bool(cfg.retrain or cfg.stage.retrain), needed_by="this run")
+                          retrain=bool(cfg.retrain or cfg.stage.retrain), needed_by="this run", own_roots=own)
     source = Path(record.dir)
     results = json.loads((source / "results.json").read_text())
     if record.status == "reused":  # the stage key leaves the trainer out: a cached stage may be made otherwise

@@ -19,6 +19,7 @@ from typing import Any
 
 from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
 from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.core.utils import JobStatus
 from hydra.errors import HydraException
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
@@ -169,6 +170,31 @@ def nav_command(nav: Any, run_dirs: Sequence[Path], sweep_dir: Path) -> list[str
             *map(str, nav.get("eval_args") or [])]
 
 
+def stop(message: str, status: int) -> None:
+    """End the sweep with one line on stderr: Hydra would print a traceback for any exception raised here
+    (SystemExit passes through its error report)."""
+    print(message, file=sys.stderr, flush=True)
+    raise SystemExit(status)
+
+
+def check_jobs(results: Sequence[Any]) -> None:
+    """Stop after a batch with failed jobs. A job that ended in a config error (or a stopped training)
+    printed its one line already: the sweep then ends with one more line naming those jobs (exit 2 when
+    they are all config errors, else 1). Any other failure re-raises, with its traceback."""
+    from ulrzoo.core.errors import ConfigError  # the job's one-line kinds (ulrzoo.cli.train)
+    from ulrzoo.train.losses import NonFiniteLossError
+
+    failed = [r for r in results if r.status == JobStatus.FAILED]
+    for result in failed:
+        if not isinstance(result._return_value, (ConfigError, NonFiniteLossError)):
+            _ = result.return_value  # re-raises the job's exception
+    if failed:
+        jobs = "; ".join(f"[{' '.join(r.overrides)}]" for r in failed)
+        config = all(isinstance(r._return_value, ConfigError) for r in failed)
+        stop(f"error: {len(failed)} of {len(results)} sweep jobs failed (each job's error is above): {jobs}",
+             2 if config else 1)
+
+
 class ZooSweeper(BasicSweeper):
     """Runs zoo entries: jobs = entries x the command line's grid, launched by the configured launcher.
 
@@ -194,10 +220,13 @@ class ZooSweeper(BasicSweeper):
     def sweep(self, arguments: list[str]) -> Any:
         assert self.config is not None and self.launcher is not None and self.hydra_context is not None
         parser = OverridesParser.create(config_loader=self.hydra_context.config_loader)
-        jobs = expand_jobs(self.entries, [*self._parse_config(), *arguments], parser=parser)
-        log.info(f"ZooSweeper: {len(self.entries)} entries -> {len(jobs)} jobs")
-        tic = time.perf_counter()
-        self.validate_batch_is_legal(jobs)  # every job, before any folder is made or any job starts
+        try:
+            jobs = expand_jobs(self.entries, [*self._parse_config(), *arguments], parser=parser)
+            log.info(f"ZooSweeper: {len(self.entries)} entries -> {len(jobs)} jobs")
+            tic = time.perf_counter()
+            self.validate_batch_is_legal(jobs)  # every job, before any folder is made or any job starts
+        except (ZooError, DDPInSweepError) as err:
+            stop(f"config error: {err}", 2)
         log.debug(f"validated {len(jobs)} jobs in {time.perf_counter() - tic:.2f} s")
         self.overrides = list(self.split_overrides_to_chunks(jobs, self.max_batch_size))
         self.batch_index = 0
@@ -210,14 +239,16 @@ class ZooSweeper(BasicSweeper):
         while not self.is_done():
             batch = self.get_job_batch()
             results = self.launcher.launch(batch, initial_job_idx=initial_job_idx)
-            for result in results:
-                _ = result.return_value  # re-raises a failed job's exception
+            check_jobs(results)
             initial_job_idx += len(batch)
             returns.append(results)
-        if self.privacy:
-            self.run_privacy([job_folder(r) for batch in returns for r in batch], sweep_dir)
-        if self.nav:
-            self.run_nav([job_folder(r) for batch in returns for r in batch], sweep_dir)
+        try:
+            if self.privacy:
+                self.run_privacy([job_folder(r) for batch in returns for r in batch], sweep_dir)
+            if self.nav:
+                self.run_nav([job_folder(r) for batch in returns for r in batch], sweep_dir)
+        except (PrivacyStepError, NavStepError) as err:   # the step's own messages are above
+            stop(f"error: {err}", 1)
         return returns
 
     def run_nav(self, run_dirs: Sequence[Path], sweep_dir: Path) -> None:

@@ -17,6 +17,7 @@ import re
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
@@ -108,7 +109,7 @@ def find_weight(key: str, weights_dir: str | os.PathLike | None = None, *, searc
 # ------------------------------------------------------------------------------------------ config
 def weight_settings(cfg: DictConfig) -> tuple[Path, bool, bool]:
     """(weights dir, search caches, allow random) from the ``weights:`` block, with safe defaults."""
-    def pick(key: str, default):
+    def pick(key: str, default: Any) -> Any:
         value = OmegaConf.select(cfg, key, default=default, throw_on_missing=False)
         return default if value is None else value
 
@@ -117,7 +118,7 @@ def weight_settings(cfg: DictConfig) -> tuple[Path, bool, bool]:
     return folder_path, bool(pick("weights.search_caches", True)), bool(pick("weights.allow_random", True))
 
 
-def _no_key(key) -> bool:
+def _no_key(key: object) -> bool:
     return key is None or str(key).strip().lower() in ("", "none", "null")
 
 
@@ -154,7 +155,9 @@ def _weight_refs(node: DictConfig, out: dict[str, str]) -> None:
     Node links (``afe: ${scale.agglomerative}``) are followed; the full key is where the value really lives.
     """
     raw = OmegaConf.to_container(node, resolve=False)
+    assert isinstance(raw, dict)   # node is a DictConfig
     for key, value in raw.items():
+        key = str(key)
         if isinstance(value, str) and _CALL.match(value.strip()):
             out[node._get_full_key(key)] = value.strip()
         elif isinstance(value, dict) or (isinstance(value, str) and OmegaConf.is_interpolation(node, key)):
@@ -197,6 +200,7 @@ def missing_lines(missing: list[WeightNeed], weights_dir: Path) -> list[str]:
     lines = []
     for need in missing:
         spec = need.spec
+        assert spec is not None   # a missing need has a key, hence a spec
         where = f" for {need.context}" if need.context else ""
         lines.append(f"  - {spec.key} ({need.config_key}{where}): {spec.what}. Put it at {put_at(spec, weights_dir)}"
                      f"; get it from {spec.source}")

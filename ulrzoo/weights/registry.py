@@ -104,7 +104,7 @@ def _timm_spec(model_name: str) -> WeightSpec:
     cfg = timm.models.get_pretrained_cfg(model_name)
     if cfg is None:
         raise KeyError(f"timm has no pretrained weights for '{model_name}' (timm.list_pretrained('{model_name}*'))")
-    legacy = cfg.url.rsplit("/", 1)[-1] if cfg.url else None
+    legacy = cfg.url.rsplit("/", 1)[-1] if isinstance(cfg.url, str) and cfg.url else None
     return _timm_entry(model_name, cfg.hf_hub_id or f"timm/{model_name}", legacy)
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import difflib
 import os
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -60,7 +61,7 @@ class ZooEntry:
         return run_identity(self.overrides)
 
 
-def _value(overrides, key: str) -> str:
+def _value(overrides: Iterable[str], key: str) -> str:
     for item in overrides:
         k, _, v = item.partition("=")
         if k.lstrip("+") == key:
@@ -68,7 +69,7 @@ def _value(overrides, key: str) -> str:
     raise ZooError(f"overrides {list(overrides)} do not set {key}")
 
 
-def run_identity(overrides) -> frozenset[str]:
+def run_identity(overrides: Iterable[object]) -> frozenset[str]:
     """The overrides that define what a run trains, normalized (no leading '+'; ``ulrzoo.config.identity`` says which)."""
     return frozenset(f"{override_key(o)}={str(o).split('=', 1)[1]}" for o in map(str, overrides) if in_identity(o))
 
@@ -128,7 +129,7 @@ def get_entry(name: str, zoo: dict[str, ZooEntry] | None = None) -> ZooEntry:
     return zoo[name]
 
 
-def match_run(overrides, zoo: dict[str, ZooEntry] | None = None) -> ZooEntry | None:
+def match_run(overrides: Iterable[object], zoo: dict[str, ZooEntry] | None = None) -> ZooEntry | None:
     """The entry whose identity equals this run's (its recorded overrides), or None."""
     zoo = load_zoo() if zoo is None else zoo
     identity = run_identity(overrides)

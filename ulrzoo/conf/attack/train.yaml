@@ -13,4 +13,6 @@ l1: 1.0                   # loss weights: pixel L1 ...
 percep: 0.05              # ... and the VGG perceptual term (0: none)
 seed: 0
 device: cpu               # cpu | cuda | auto
-out: null                 # default outputs/privacy/attack-lr<lr_size>-<scale>
+out: null                 # default <paths.output_dir>/privacy/attack-lr<lr_size>-<scale>, e.g. outputs/privacy/attack-lr16-quick
+paths:
+  output_dir: ${oc.env:ULRZOO_OUTPUT,outputs}   # as a run's (conf/paths/default.yaml): where out= defaults to

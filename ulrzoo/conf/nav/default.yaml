@@ -49,3 +49,5 @@ protocol:
   starts: [corridor, room]
   repeats: 5
   world_seed: 0                # the fixed world of the protocol; each repeat perturbs layout and start
+paths:
+  output_dir: ${oc.env:ULRZOO_OUTPUT,outputs}   # where out= defaults to (<output_dir>/nav/...), as paths.output_dir of runs

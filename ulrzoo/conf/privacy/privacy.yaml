@@ -11,4 +11,6 @@ show: bicubic                   # how a low-resolution view is shown: bicubic | 
 ckpt: []                        # models whose SR output is scored (repeatable: ckpt=A ckpt=B)
 attack: []                      # attackers (ulrzoo attack train), scored as "attack" rows (repeatable)
 device: cpu                     # cpu | cuda | auto
-out: null                       # default outputs/privacy/<data>
+out: null                       # default <paths.output_dir>/privacy/<data>
+paths:
+  output_dir: ${oc.env:ULRZOO_OUTPUT,outputs}   # as a run's (conf/paths/default.yaml): where out= defaults to
