@@ -5,9 +5,9 @@ What counts as a command:
   (joined over trailing backslashes and over a quote left open, a `#` comment dropped, `a && b` split in two)
   whose first word, after any VAR=value assignments, is one of COMMAND_WORDS. A line with non-ASCII text is
   printed output, not a command (e.g. docs/BACKBONES.md's "ulrzoo bench · torch ..." table);
-- in running text: an inline code span starting with `ulrzoo` or `python -m ulrzoo` that has arguments. Bare
-  names (`ulrzoo privacy`) and synopses (`ulrzoo SUB --help`, `ulrzoo predict|eval|export`, anything with
-  `...`) name commands rather than give one, and are left out.
+- in running text: an inline code span starting (after any VAR=value) with `ulrzoo` or `python -m ulrzoo` that
+  has arguments. Bare names (`ulrzoo privacy`) and synopses (`ulrzoo SUB --help`, `ulrzoo predict|eval|export`,
+  anything with `...`) name commands rather than give one, and are left out.
 """
 
 from __future__ import annotations
@@ -95,6 +95,8 @@ def _block_commands(lines: list[tuple[int, str]], lang: str) -> list[tuple[int, 
 
 def _is_inline_command(span: str) -> bool:
     words = span.split()
+    while words and _ASSIGN.match(words[0]):   # OMP_NUM_THREADS=N ulrzoo ...
+        words = words[1:]
     head = 3 if words[:3] == ["python", "-m", "ulrzoo"] else 1 if words[:1] == ["ulrzoo"] else 0
     if not head or "..." in span or not span.isascii():
         return False

@@ -115,8 +115,9 @@ def _timm_entry(model_name: str, hf_id: str, legacy_file: str | None) -> WeightS
         files.append(legacy_file)
     return WeightSpec(
         f"timm_{model_name}", tuple(files), f"timm '{model_name}' ImageNet weights ({hf_id})",
-        f"afe=timm (afe.weights) when afe.model_name={model_name}" + ("; the AFE of `ours` at scale=quick"
-                                                                     if model_name == "resnet10t" else ""),
+        f"afe=timm (afe.weights) when afe.model_name={model_name}"
+        # Only when asked for: the quick AFE of `ours` is the hr_seg stage's segmenter (afe=hr_seg).
+        + ("; afe=timm's default model" if model_name == "resnet10t" else ""),
         f"https://huggingface.co/{hf_id} (model.safetensors; or timm.create_model('{model_name}', pretrained=True) "
         "on a machine with internet fills the Hugging Face cache)",
         hf_repo=hf_id, hf_files=("model.safetensors", "pytorch_model.bin"))
