@@ -18,7 +18,6 @@ import json
 import logging
 import os
 import sys
-import tempfile
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -28,7 +27,7 @@ import numpy as np
 from filelock import FileLock, Timeout
 
 from ulrzoo.cli.args import run_main
-from ulrzoo.config.validation import unwritable
+from ulrzoo.config.validation import unwritable_on_trial
 from ulrzoo.core.errors import CheckpointFormatError, ConfigError
 from ulrzoo.core.io import CorruptFileError, atomic_write_bytes, atomic_write_json
 from ulrzoo.data.folder import FolderDataError
@@ -112,12 +111,10 @@ def output_folder(args: dict) -> tuple[Path, str]:
 def writable_output(out: Path, setting: str) -> Path:
     """Make OUT and prove it writable before any work, or one ConfigError naming it (a read-only folder found
     after the models and evaluators ran would lose all of it)."""
-    why = unwritable(out)
+    why = unwritable_on_trial(out)
     if why is None:
         try:
             out.mkdir(parents=True, exist_ok=True)
-            with tempfile.TemporaryFile(dir=out):
-                pass
         except OSError as err:
             why = err.strerror or type(err).__name__
     if why:

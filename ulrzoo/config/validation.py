@@ -10,6 +10,7 @@ from __future__ import annotations
 import difflib
 import inspect
 import os
+import tempfile
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -286,6 +287,23 @@ def unwritable(folder: str | Path) -> str | None:
         return f"{probe} is not a folder"
     if not os.access(probe, os.W_OK | os.X_OK):
         return "permission denied" if probe == path else f"permission denied in {probe}"
+    return None
+
+
+def unwritable_on_trial(folder: str | Path) -> str | None:
+    """As `unwritable`, then proved: a throw-away file in `folder`'s nearest existing folder (a read-only mount or
+    an ACL can refuse what the permission bits allow). For commands that check their out= before any work."""
+    why = unwritable(folder)
+    if why is not None:
+        return why
+    probe = Path(folder).absolute()
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    try:
+        with tempfile.TemporaryFile(dir=probe):
+            pass
+    except OSError as err:
+        return err.strerror or type(err).__name__
     return None
 
 

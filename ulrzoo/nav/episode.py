@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import math
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,7 +18,7 @@ import numpy as np
 from omegaconf import DictConfig, ListConfig, OmegaConf
 from PIL import Image
 
-from ulrzoo.config.validation import shown, unwritable
+from ulrzoo.config.validation import shown, unwritable_on_trial
 from ulrzoo.core.errors import ConfigError
 from ulrzoo.core.io import atomic_write, atomic_write_json
 from ulrzoo.data.classes import CLASS_INDEX, CLASS_NAMES, PALETTE, colorize
@@ -135,16 +134,7 @@ def check_out(folder: Path, setting: str = "out") -> Path:
     """``folder`` can be created and written (probed with a throw-away file in its nearest existing folder), or one
     ConfigError naming it: before any episode runs, not after."""
     folder = Path(folder)
-    why = unwritable(folder)
-    if why is None:
-        probe = folder.absolute()
-        while not probe.exists() and probe != probe.parent:
-            probe = probe.parent
-        try:
-            with tempfile.TemporaryFile(dir=probe):
-                pass
-        except OSError as err:
-            why = err.strerror or type(err).__name__
+    why = unwritable_on_trial(folder)
     if why:
         raise ConfigError(f"nav: cannot write to {folder.absolute()} ({setting}=): {why}; choose another {setting}= "
                           "or make it writable")
