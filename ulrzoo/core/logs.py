@@ -14,13 +14,30 @@ ROOT = "ulrzoo"
 _FORMAT = "[%(name)s] %(message)s"
 
 
+class _CurrentStderr(logging.StreamHandler):
+    """A handler that writes to whatever ``sys.stderr`` is at the time of each message, not the stream it was made
+    with: a stream captured by a test (or replaced by a tool) and closed since would otherwise turn every later
+    message into a "--- Logging error ---" traceback."""
+
+    def __init__(self) -> None:
+        super().__init__()
+
+    @property
+    def stream(self):  # noqa: ANN201 - the StreamHandler attribute, read at each emit
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, _value) -> None:  # StreamHandler.__init__ and setStream assign it; the live stderr wins
+        pass
+
+
 def console(level: int = logging.INFO) -> None:
     """Show ulrzoo's status messages on stderr, once per process (a no-op when a handler is there already, such as
     Hydra's job logging, or a test's caplog)."""
     logger = logging.getLogger(ROOT)
     if logger.handlers or logging.getLogger().handlers:
         return
-    handler = logging.StreamHandler(sys.stderr)
+    handler = _CurrentStderr()
     handler.setFormatter(logging.Formatter(_FORMAT))
     logger.addHandler(handler)
     logger.setLevel(level)
