@@ -4,9 +4,11 @@
 from __future__ import annotations
 
 import importlib
+import re
 import subprocess
 import sys
 import warnings
+from pathlib import Path
 
 import pytest
 
@@ -70,3 +72,33 @@ def test_an_old_python_m_form_runs_the_subcommand_with_a_warning():
 def test_a_library_module_that_moved_has_no_command():
     proc = subprocess.run([sys.executable, "-m", "ulrzoo.run"], cwd=REPO, capture_output=True, text=True, timeout=120)
     assert proc.returncode != 0 and "library module" in proc.stderr
+
+
+def _uses_of_old_paths(text: str, commands: bool = True) -> list[str]:
+    """`from ulrzoo.X import`, `import ulrzoo.X`, `from ulrzoo import X` and (with `commands`) `-m ulrzoo.X` of a moved X."""
+    found = []
+    for old in MOVED:
+        parent, _, leaf = old.rpartition(".")
+        patterns = [rf"\bfrom {re.escape(old)} import\b", rf"\bimport {re.escape(old)}\b",
+                    rf"\bfrom {re.escape(parent)} import (\([^)]*|[^\n]*)\b{leaf}\b"]
+        patterns += [rf"-m {re.escape(old)}\b"] if commands else []
+        found += [f"{old}: {m.group(0)[:60]}" for p in patterns for m in re.finditer(p, text)]
+    return found
+
+
+def test_the_docs_and_the_code_use_only_the_new_paths():
+    # the old paths are for a user's old scripts; our own docs teaching them would keep them alive past 0.2
+    # (prose may name an old form to say it is deprecated: in the docs only the fenced commands and programs count)
+    docs = {f: "\n".join(re.findall(r"^```[^\n]*\n(.*?)^```", f.read_text(), flags=re.M | re.S))
+            for f in [REPO / "README.md", *sorted((REPO / "docs").rglob("*.md"))]}
+    code = {f: f.read_text() for f in [*sorted((REPO / "ulrzoo").rglob("*.py")), *sorted((REPO / "tests").rglob("*.py"))]
+            if f not in (REPO / "ulrzoo" / "_moved.py", Path(__file__))}
+    uses = {str(f.relative_to(REPO)): u for f, text in docs.items() if (u := _uses_of_old_paths(text))}
+    uses |= {str(f.relative_to(REPO)): u for f, text in code.items() if (u := _uses_of_old_paths(text, False))}
+    assert not uses, f"moved import paths still used (write the new ones, ulrzoo/_moved.py lists them): {uses}"
+
+
+def test_the_old_path_finder_sees_what_it_must():
+    assert _uses_of_old_paths("from ulrzoo import sweeper\n") and _uses_of_old_paths("python -m ulrzoo.eval x")
+    assert _uses_of_old_paths("from ulrzoo import (\n    io,\n)")
+    assert not _uses_of_old_paths("from ulrzoo.train import sweeper\nfrom ulrzoo.core.io import x\n")

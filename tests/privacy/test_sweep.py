@@ -8,7 +8,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from ulrzoo import sweeper
+from ulrzoo.train import sweeper
 from ulrzoo.config.validation import CONF_DIR
 
 sw_ns = SimpleNamespace()
