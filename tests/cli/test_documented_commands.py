@@ -38,10 +38,6 @@ from helpers.paths import REPO
 
 pytestmark = pytest.mark.slow
 
-# Unfinished (issue #26): this file has not yet had a full green run within its time budget, so it does not
-# gate CI yet. Remove this line once `pytest -n 0 -m slow tests/cli/test_documented_commands.py` passes.
-pytest.skip("unfinished: the documented-commands run is not yet green within its budget (issue #26)",
-            allow_module_level=True)
 
 DOCS = documented_commands(REPO)
 
@@ -562,6 +558,15 @@ def session(tmp_path_factory):
                     s.start(*plan(case, s))
         yield s
         s.pool.shutdown(cancel_futures=True)
+    sys.__stderr__.write(_time_table(s))   # past the capture: the budget's figures, in every CI log
+
+
+def _time_table(s: Session) -> str:
+    """Each command's wall time, longest first (two subprocesses run at once, so they overlap)."""
+    done = sorted(s.done.values(), key=lambda r: -r.seconds)
+    lines = [f"{r.seconds:7.1f} s  exit {r.status}  {shlex.join(r.argv)[:150]}" for r in done]
+    return (f"\ndocumented commands: {len(done)} run, {sum(r.seconds for r in done):.0f} s summed\n"
+            + "\n".join(lines) + "\n")
 
 
 def test_the_docs_give_commands():

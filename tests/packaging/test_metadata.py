@@ -73,6 +73,25 @@ def test_every_import_is_a_declared_dependency(path):
                             "declare them in [project] dependencies (or an extra) with the lowest tested version")
 
 
+# Runtime dependencies that no ulrzoo module imports by name, and why they are still needed.
+USED_INDIRECTLY = {"tensorboard": "Lightning's TensorBoardLogger (the tensorboard dashboard) writes through it",
+                   "hydra-joblib-launcher": "found by Hydra's plugin scan: hydra/launcher=joblib (docs/SWEEPS.md)",
+                   "hydra-submitit-launcher": "found by Hydra's plugin scan: hydra/launcher=ulrzoo_slurm"}
+
+
+def test_every_runtime_dependency_is_used():
+    # the converse of the test above: a dependency nothing needs is a false claim too (requests outlived the
+    # VLM client's move to http.client)
+    imported = set().union(*map(third_party_imports, MODULES + sorted((ROOT / "hydra_plugins").rglob("*.py"))))
+    provides: dict[str, set[str]] = {}
+    for module, dists in distributions().items():
+        for dist in dists:
+            provides.setdefault(canonical(dist), set()).add(module)
+    unused = [name for name in map(requirement_name, PYPROJECT["project"]["dependencies"])
+              if not provides.get(name, set()) & imported and name not in USED_INDIRECTLY]
+    assert not unused, f"declared but never imported (drop them, or say why in USED_INDIRECTLY): {unused}"
+
+
 def test_dependencies_are_ranges_not_pins():
     pinned = [r for r in PYPROJECT["project"]["dependencies"] if "==" in r]
     assert not pinned
