@@ -19,6 +19,7 @@ torch.cuda.is_available() is false). The suite runs on two pytest-xdist workers,
 
 from __future__ import annotations
 
+import logging
 import os
 import shutil
 
@@ -54,6 +55,18 @@ def _tiny_cfg(pipeline: str, seg: str, tmp_path, *extra: str, batch_size: int = 
     if cfg.get("disc") is not None:
         cfg = compose(over)
     return cfg, over
+
+
+@pytest.fixture(autouse=True)
+def _no_log_handler_on_a_closed_stream():
+    """Hydra, run in-process by a test (`ulrzoo train --help` under capsys), configures the root logger with a
+    handler on the sys.stdout of that moment: capsys's stream, closed when the test ends. Every later message
+    through root then prints "--- Logging error ---" into the next test's captured stderr. Such a handler can
+    never write again, so it is dropped before each test (a CLI process runs Hydra once and never sees this)."""
+    for logger in [logging.getLogger(), *logging.Logger.manager.loggerDict.values()]:
+        for handler in getattr(logger, "handlers", [])[:]:
+            if isinstance(handler, logging.StreamHandler) and getattr(handler.stream, "closed", False):
+                logger.removeHandler(handler)
 
 
 @pytest.fixture(scope="session", name="tiny")
@@ -107,3 +120,14 @@ def _delete_module_files_when_done(request, tmp_path_factory):
     if request.node.nodeid not in _FAILED_MODULES:
         for path in set(base.iterdir()) - before:
             shutil.rmtree(path, ignore_errors=True)
+
+
+def pytest_terminal_summary(terminalreporter):
+    """The documented-commands test's time table (a user property, so it comes back from an xdist worker too)."""
+    from helpers.doc_commands import TIME_TABLE
+
+    for report in terminalreporter.stats.get("passed", []) + terminalreporter.stats.get("failed", []):
+        for name, value in getattr(report, "user_properties", []):
+            if name == TIME_TABLE:
+                terminalreporter.write_sep("=", "documented commands, wall time each")
+                terminalreporter.write_line(value)

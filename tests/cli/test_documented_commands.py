@@ -33,7 +33,7 @@ from pathlib import Path
 
 import pytest
 
-from helpers.doc_commands import DocCommand, documented_commands
+from helpers.doc_commands import TIME_TABLE, DocCommand, documented_commands
 from helpers.paths import REPO
 
 pytestmark = pytest.mark.slow
@@ -490,9 +490,9 @@ def plan(case: Case, s: Session) -> tuple[list[str], dict]:
             w = "out=outputs/bench/deploy"
         elif key == "out" and re.fullmatch(r"[A-Z]+", value):   # a folder of the user's choosing
             w = f"out=out-{value.lower()}"
-        elif sub == "zoo" and args[0] == "card" and i == 1 and not eq:   # zoo card RUN
+        elif args[:2] == ["zoo", "card"] and i == 2 and not eq:   # zoo card RUN
             w = _run_folder(s, w)
-        elif sub == "zoo" and args[0] == "card" and key == "privacy" and value == "DIR":
+        elif args[:2] == ["zoo", "card"] and key == "privacy" and value == "DIR":
             w = f"privacy={s.privacy_of_run()}"
         elif value == "N" and key in ("lr_size", "threads"):
             w = f"{key}={16 if key == 'lr_size' else 1}"
@@ -523,8 +523,8 @@ def _tiny(sub: str, head: list[str], args: list[str]) -> list[str]:
     if sub == "bench":
         if "loader" in args:
             return ["batches=2"]
-        if "deploy=true" in args:
-            return ["scales=quick", "repeats=1"]
+        if "deploy=true" in args:   # with ckpt=, that model alone: the random-weight ones run in the form without
+            return ["scales=quick", "repeats=1", *(["archs="] if any(a.startswith("ckpt=") for a in args) else [])]
         if "where=true" in args:
             return ["steps=1"]
         if "backbones=true" in args:
@@ -558,15 +558,7 @@ def session(tmp_path_factory):
                     s.start(*plan(case, s))
         yield s
         s.pool.shutdown(cancel_futures=True)
-    sys.__stderr__.write(_time_table(s))   # past the capture: the budget's figures, in every CI log
 
-
-def _time_table(s: Session) -> str:
-    """Each command's wall time, longest first (two subprocesses run at once, so they overlap)."""
-    done = sorted(s.done.values(), key=lambda r: -r.seconds)
-    lines = [f"{r.seconds:7.1f} s  exit {r.status}  {shlex.join(r.argv)[:150]}" for r in done]
-    return (f"\ndocumented commands: {len(done)} run, {sum(r.seconds for r in done):.0f} s summed\n"
-            + "\n".join(lines) + "\n")
 
 
 def test_the_docs_give_commands():
@@ -596,3 +588,13 @@ def test_documented_command(case: Case, session: Session):
     if r.status != status or text not in r.output:
         pytest.fail(f"{case.id}: `{case.cmd.text}` exited {r.status} (documented: {status})\nran: {shlex.join(argv)}"
                     f"\n{r.tail()}", pytrace=False)
+
+
+def test_the_time_each_command_took(session: Session, record_property):
+    """Not a timing test (it asserts no speed): the budget's figures, printed at the end of every run of this file
+    by tests/conftest.py's terminal summary (two subprocesses run at once, so their times overlap)."""
+    done = sorted(session.done.values(), key=lambda r: -r.seconds)
+    assert done, "no documented command ran"
+    lines = [f"{r.seconds:7.1f} s  exit {r.status}  {shlex.join(r.argv)[:140]}" for r in done]
+    record_property(TIME_TABLE, f"{len(done)} commands, {sum(r.seconds for r in done):.0f} s summed\n"
+                                + "\n".join(lines))

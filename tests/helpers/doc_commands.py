@@ -17,6 +17,8 @@ import shlex
 from dataclasses import dataclass, field
 from pathlib import Path
 
+# The user property under which the documented-commands test leaves each command's time (tests/conftest.py prints it).
+TIME_TABLE = "documented_commands_time"
 COMMAND_WORDS = ("ulrzoo", "python", "pip", "pytest", "ruff", "vllm", "ollama")
 SHELL_LANGS = ("", "bash", "sh", "shell", "console")
 _FENCE = re.compile(r"^\s*```\s*([\w+-]*)")

@@ -8,8 +8,8 @@ import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from ulrzoo.train import sweeper
 from ulrzoo.config.validation import CONF_DIR
+from ulrzoo.train import sweeper
 
 sw_ns = SimpleNamespace()
 
