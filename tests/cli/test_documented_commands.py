@@ -90,6 +90,7 @@ PRIVACY_TINY = ["data.num=2"]   # the built-in set only
 # scale's RRDB at 96 -> 384 costs a CPU minute to build and count)
 PROGRAM_TINY = {"for scale in ('paper', 'medium', 'quick'):": "for scale in ('quick',):"}
 SWEEP_ENTRY = {"privacy": "ours", "nav": "ours"}   # a sweep's jobs, cut to one entry (default: pp-deep, no stages)
+SEED_GRID = {"seed=0,1,2": "seed=0,1"}   # a grid still, of two jobs (tests/train/test_sweeps.py counts a grid's jobs)
 
 # Placeholders of run folders -> (zoo entry, extra overrides) whose tiny run stands in.
 RUNS = {"RUN": ("ours", ()), "RUN_A": ("ours", ()), "RUN_B": ("ours-wo-sad", ()), "RUN_OURS": ("ours", ()),
@@ -165,7 +166,7 @@ class Session:
     def run(self, argv: list[str], env: dict | None = None) -> Result:
         """`argv` (a command line starting ulrzoo or python), once per session: in this process for a ulrzoo
         subcommand that does not train, else in a subprocess."""
-        key = (tuple(argv), tuple(sorted((env or {}).items())))
+        key = _key(argv, env)
         if key not in self.done:
             if _in_process(argv) and not env:
                 start = time.monotonic()
@@ -177,7 +178,7 @@ class Session:
 
     def start(self, argv: list[str], env: dict | None = None) -> Future:
         """Start the subprocess of `argv` in the background (once); run() of the same line waits for it."""
-        key = (tuple(argv), tuple(sorted((env or {}).items())))
+        key = _key(argv, env)
         if key not in self.started:
             self.started[key] = self.pool.submit(self._timed, argv, env or {})
         return self.started[key]
@@ -328,6 +329,13 @@ class Session:
         return dirs[-1]
 
 
+def _key(argv: list[str], env: dict | None) -> tuple:
+    """A command's memo key: the same arguments in another order are the same command (README's `bench deploy=true
+    ckpt=RUN threads=1 out=DIR` and its synopsis `bench deploy=true [ckpt=RUN]... [threads=N] [out=DIR]`)."""
+    head = 3 if argv[:3] == ["python", "-m", "ulrzoo"] else 2
+    return tuple(argv[:head]), tuple(sorted(argv[head:])), tuple(sorted((env or {}).items()))
+
+
 def _trains(words) -> bool:
     """A training or a sweep (no placeholders to resolve: its plan starts nothing)."""
     words = [w for w in words if not re.fullmatch(r"[A-Z_][A-Z0-9_]*=\S*", w)]
@@ -422,8 +430,8 @@ def _report_input(s: Session, value: str) -> str:
         s.must(["ulrzoo", "nav", "evaluate", f"ckpt={s.zoo_run('ours', ['data=simworld'])}", "ckpt=oracle",
                 *NAV_TINY, *PROTOCOL_TINY])
     elif value == "outputs/bench/deploy":   # PERFORMANCE.md's paper-scale bench: README's quick one writes it
-        s.must(["ulrzoo", "bench", "deploy=true", f"ckpt={s.zoo_run('ours')}", "threads=1", "out=outputs/bench/deploy",
-                *_tiny("bench", ["ulrzoo"], ["bench", "deploy=true"])])
+        args = ["bench", "deploy=true", f"ckpt={s.zoo_run('ours')}", "threads=1", "out=outputs/bench/deploy"]
+        s.must(["ulrzoo", *args, *_tiny("bench", ["ulrzoo"], args)])   # README's line, as plan() runs it
     elif value in ("outputs/runs", "DIRS"):
         return str(s.zoo_run("ours")) if value == "DIRS" else value
     else:
@@ -499,6 +507,8 @@ def plan(case: Case, s: Session) -> tuple[list[str], dict]:
         elif sub == "convert" and w == "joint_checkpoint_best.pth":
             w = str(s.ulr2ss_source())
         out.append(w)
+    if "-m" in out:
+        out = [SEED_GRID.get(w, w) for w in out]
     if sub == "prepare" and "nyuv2" in out:
         s.nyuv2_sources()
     argv = head + out

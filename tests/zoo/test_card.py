@@ -98,6 +98,15 @@ def test_not_a_run_is_one_line_and_exit_2(tmp_path, capsys):
     assert not (tmp_path / "README.md").exists()
 
 
+def test_a_run_folder_whose_path_holds_an_equals_sign_is_the_run(tmp_path, capsys):
+    # run folders are named by their overrides (outputs/runs/ours-deeplab/quick-seed0/data.splits.test=2,...)
+    folder = tmp_path / "quick-seed0" / "data.splits.test=2,seed=1"
+    folder.mkdir(parents=True)
+    assert zoo_main(["card", str(folder)]) == 2
+    err = capsys.readouterr().err
+    assert "no results.json" in err and str(folder) in err and "unknown argument" not in err
+
+
 SEEDS_REPORT = REPO / "baselines" / "quick-synthetic" / "seeds"
 
 

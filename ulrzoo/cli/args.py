@@ -25,6 +25,12 @@ HELP = ("-h", "--help", "help")
 _KEY = re.compile(r"[+~]{0,2}[A-Za-z_][\w.@-]*")
 
 
+def is_setting(word: str) -> bool:
+    """A key=value word; a path that holds '=' (runs/seed=0, a run folder named by its overrides) is not one."""
+    key, sep, _ = word.partition("=")
+    return bool(sep) and bool(_KEY.fullmatch(key))
+
+
 def boolean(value: str) -> bool:
     """argparse type for true/false values."""
     if value.lower() in _TRUE:
@@ -189,7 +195,7 @@ class KeyValueArgs:
                     raise UsageError(f"argument {key!r} given twice")
                 named[key] = value
                 own.append(f"--{key}={value}")
-            elif self.positional and (not sep or not _KEY.fullmatch(key)):
+            elif self.positional and not is_setting(arg):
                 words.append(arg)   # a subcommand word or a path (a path may hold '=': runs/seed=0)
             elif self.overrides and (sep or arg.startswith("~")):
                 overrides.append(arg)

@@ -11,7 +11,7 @@ import subprocess
 import sys
 from collections.abc import Sequence
 
-from ulrzoo.cli.args import KeyValueArgs, UsageError, run_main
+from ulrzoo.cli.args import KeyValueArgs, UsageError, is_setting, run_main
 from ulrzoo.train.sweeper import entry_overrides
 from ulrzoo.zoo.registry import TABLES, ZooEntry, ZooError, entries_in, get_entry, load_zoo
 
@@ -112,7 +112,7 @@ def _zoo(argv: list[str]) -> int:
             raise UsageError("zoo run needs the entry's NAME first")
         return run_entry(get_entry(rest[0]), rest[1:])
     if action == "card":
-        return _card(CARD.split([f"run={a}" if "=" not in a else a for a in rest])[0])
+        return _card(CARD.split([a if is_setting(a) else f"run={a}" for a in rest])[0])
     raise UsageError(f"unknown zoo command {action!r}" if action else "give list, show NAME, run NAME or card RUN")
 
 
