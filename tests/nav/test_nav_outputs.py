@@ -98,6 +98,34 @@ def test_an_episode_made_under_other_settings_is_run_again(tmp_path, caplog):
     assert _results(out / "oracle" / "results.json")["nav"]["trials"]["ran"] == 1
 
 
+def test_two_evaluations_of_one_model_into_one_out_take_turns(tmp_path, caplog):
+    """A second `nav evaluate` of the same model into the same out= waits for the first (it used to run every
+    episode beside it, and the later results.json silently replaced the earlier), then reuses its episodes."""
+    import threading
+    import time
+
+    from ulrzoo.core.io import folder_lock
+
+    out = tmp_path / "eval"
+    (out / "oracle").mkdir(parents=True)
+    done = {}
+
+    def second():
+        done["rc"] = main(["evaluate", "ckpt=oracle", f"out={out}", *TINY, *ONE, "algorithm.max_steps=10"])
+
+    with caplog.at_level(logging.INFO, logger="ulrzoo"):
+        with folder_lock(out / "oracle", "navigation evaluation") as waited:   # a first evaluation holds it
+            assert waited is False
+            t = threading.Thread(target=second)
+            t.start()
+            time.sleep(1.0)
+            assert t.is_alive() and not (out / "oracle" / "episodes").exists()   # it waits; it runs nothing
+        t.join(120)
+    assert done["rc"] == 0 and _results(out / "oracle" / "results.json")["nav"]["trials"]["ran"] == 1
+    assert any("another navigation evaluation is writing into" in r.getMessage() for r in caplog.records)
+    assert sorted(p.name for p in (out / "oracle").iterdir()) == ["episodes", "results.json"]   # no lock file
+
+
 def test_two_runs_sharing_a_last_name_keep_their_own_episodes_and_results(tmp_path, two_runs, capsys):
     """Bad 4: seed0's and seed1's models, one after the other into one out=: each its own folder (name + the
     model file's sha256), numbers and episodes; the first's results stay."""

@@ -128,7 +128,7 @@ def test_an_unwritable_out_is_refused_before_any_work(tmp_path, capsys, monkeypa
 
 
 def test_two_evaluations_into_one_out_take_turns(tmp_path, caplog):
-    from ulrzoo.cli.privacy import out_lock
+    from ulrzoo.core.io import folder_lock
 
     out = tmp_path / "o"
     out.mkdir()
@@ -138,7 +138,7 @@ def test_two_evaluations_into_one_out_take_turns(tmp_path, caplog):
         done["rc"] = main(["data.num=1", "evaluator=face", "resolutions=8", f"out={out}"])
 
     with caplog.at_level("INFO", logger="ulrzoo"):
-        with out_lock(out) as waited:     # a first evaluation holds the folder
+        with folder_lock(out, "evaluation") as waited:     # a first evaluation holds the folder
             assert waited is False
             t = threading.Thread(target=second)
             t.start()

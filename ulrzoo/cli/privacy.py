@@ -16,20 +16,16 @@ from __future__ import annotations
 import io
 import json
 import logging
-import os
 import sys
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
-from filelock import FileLock, Timeout
 
 from ulrzoo.cli.args import run_main
 from ulrzoo.config.validation import unwritable_on_trial
 from ulrzoo.core.errors import CheckpointFormatError, ConfigError
-from ulrzoo.core.io import CorruptFileError, atomic_write_bytes, atomic_write_json
+from ulrzoo.core.io import CorruptFileError, atomic_write_bytes, atomic_write_json, folder_lock
 from ulrzoo.data.folder import FolderDataError
 from ulrzoo.data.labels import LabelValueError
 from ulrzoo.privacy import evaluate, evaluators, score, settings
@@ -180,47 +176,6 @@ def format_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-@contextmanager
-def out_lock(out: Path) -> Iterator[bool]:
-    """Hold OUT's lock while an evaluation runs in it, so a second one into the same folder waits for the first
-    (else both read results.json and the later write silently drops the earlier block), as a second identical
-    run waits for the first. Yields whether it waited. The lock is ``flock`` on the folder itself: nothing is left
-    in OUT (a lock file where there is no flock)."""
-    try:
-        import fcntl
-    except ImportError:   # no flock (Windows): a lock file in OUT
-        lock = FileLock(str(out / ".privacy.lock"))
-        try:
-            lock.acquire(timeout=0)
-            waited = False
-        except Timeout:
-            log.info(f"another evaluation is writing into {out}; waiting for it to finish")
-            lock.acquire()
-            waited = True
-        try:
-            yield waited
-        finally:
-            lock.release()
-        return
-    fd = os.open(out, os.O_RDONLY)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            waited = False
-        except BlockingIOError:
-            log.info(f"another evaluation is writing into {out} (it holds the folder's lock); waiting for it "
-                     "to finish")
-            fcntl.flock(fd, fcntl.LOCK_EX)
-            waited = True
-        except OSError as err:   # a file system without flock (some network mounts): say so, go on unlocked
-            log.warning(f"{out}: cannot lock the folder ({err.strerror or err}); do not run two evaluations "
-                        "into it at once")
-            waited = False
-        yield waited
-    finally:
-        os.close(fd)   # releases the lock
-
-
 def answer_counts(per_image: dict) -> dict[str, dict]:
     """Per evaluator that answers in words (a verdict with ``parsed``: the VLM): answers, invalid ones, an
     example of an invalid one."""
@@ -264,7 +219,7 @@ def run(argv: list[str]) -> Path:
     dataset = load_set(args)          # the set's checks, then the evaluators' settings: a config error leaves
     panel = build_panel(args, out)    # nothing behind (not even an empty OUT)
     writable_output(out, setting)     # before any image is scored
-    with out_lock(out):
+    with folder_lock(out, "evaluation"):
         return _evaluate(args, out, paths, panel, dataset)
 
 

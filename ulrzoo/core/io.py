@@ -9,6 +9,8 @@ import os
 import re
 import tempfile
 import zipfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -139,3 +141,49 @@ def sha256_file(path: str | os.PathLike, chunk: int = 1 << 22) -> str:
         for block in iter(lambda: handle.read(chunk), b""):
             digest.update(block)
     return digest.hexdigest()
+
+
+@contextmanager
+def folder_lock(folder: Path, what: str) -> Iterator[bool]:
+    """Hold ``folder``'s lock while ``what`` (a noun: "evaluation", "export") writes into it, so a second one into the same
+    folder waits for the first: otherwise both read what is there and the later write silently drops the
+    earlier one's. Yields whether it waited. The lock is ``flock`` on the folder itself, so nothing is left in it
+    (a ``.lock`` file where there is no flock). ``folder`` must exist."""
+    import logging
+
+    log = logging.getLogger(__name__)
+    try:
+        import fcntl
+    except ImportError:   # no flock (Windows): a lock file in the folder
+        from filelock import FileLock, Timeout
+
+        lock = FileLock(str(Path(folder) / ".lock"))
+        try:
+            lock.acquire(timeout=0)
+            waited = False
+        except Timeout:
+            log.info(f"another {what} is writing into {folder}; waiting for it to finish")
+            lock.acquire()
+            waited = True
+        try:
+            yield waited
+        finally:
+            lock.release()
+        return
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            waited = False
+        except BlockingIOError:
+            log.info(f"another {what} is writing into {folder} (it holds the folder's lock); waiting for it "
+                     "to finish")
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            waited = True
+        except OSError as err:   # a file system without flock (some network mounts): say so, go on unlocked
+            log.warning(f"{folder}: cannot lock the folder ({err.strerror or err}); do not run a second {what} "
+                        "into it at the same time")
+            waited = False
+        yield waited
+    finally:
+        os.close(fd)   # releases the lock

@@ -23,7 +23,7 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from ulrzoo import __version__
-from ulrzoo.core.io import atomic_write_json
+from ulrzoo.core.io import atomic_write_json, folder_lock
 from ulrzoo.nav.episode import episode_key, read_episode, run_episode
 from ulrzoo.nav.segmenter import load_segmenter
 
@@ -94,35 +94,38 @@ def evaluate_model(ckpt: str, cfg, out: Path, device: str = "cpu", segmenter=Non
     model = None if ckpt == "oracle" else segmenter.loaded
     name = "oracle" if model is None else model_name(ckpt, model)
     folder = out / model_folder(name, segmenter)
-    episodes, reused = [], 0
-    t0 = time.perf_counter()
-    for target in cfg.protocol.targets:
-        for start in cfg.protocol.starts:
-            for r in range(int(cfg.protocol.repeats)):
-                path = folder / "episodes" / f"{target}-{start}-seed{r}.json"
-                old, why = read_episode(path, episode_key(cfg, segmenter, str(target), str(start), r))
-                if old is not None:
-                    episodes.append(old)
-                    reused += 1
-                    log.debug("%s: %s from %s (repeat %d): reusing %s", name, target, start, r, path)
-                    continue
-                if why:
-                    log.warning("%s: running %s again: %s", name, path, why)
-                record = run_episode(segmenter, cfg, str(target), str(start), r).record
-                atomic_write_json(path, record)
-                episodes.append(record)
-                log.info("%s: %s from %s (repeat %d): %s (%s, %d steps)", name, target, start, r,
-                         "success" if record["success"] else "failure", record["stop_reason"], record["steps"])
-    results = {
-        "nav": {"ckpt": str(ckpt), "name": name, "zoo": None if model is None else name,
-                "model_sha256": getattr(segmenter, "sha256", None),
-                "run": {} if model is None else dict(model.run), "privacy": bool(segmenter.privacy),
-                "render_size": int(cfg.render.size or segmenter.size),
-                **{k: OmegaConf.to_container(cfg[k], resolve=True)
-                   for k in ("protocol", "algorithm", "robot", "world", "engine")},
-                "trials": {"planned": planned_trials(cfg), "ran": len(episodes) - reused, "reused": reused},
-                "ulrzoo_version": __version__},
-        "summary": summarize(episodes),
-        "wall_seconds": round(time.perf_counter() - t0, 2),
-    }
-    return atomic_write_json(folder / "results.json", results)
+    folder.mkdir(parents=True, exist_ok=True)
+    # a second evaluation of this model into the same out= waits, then reuses what the first ran under its key
+    with folder_lock(folder, "navigation evaluation"):
+        episodes, reused = [], 0
+        t0 = time.perf_counter()
+        for target in cfg.protocol.targets:
+            for start in cfg.protocol.starts:
+                for r in range(int(cfg.protocol.repeats)):
+                    path = folder / "episodes" / f"{target}-{start}-seed{r}.json"
+                    old, why = read_episode(path, episode_key(cfg, segmenter, str(target), str(start), r))
+                    if old is not None:
+                        episodes.append(old)
+                        reused += 1
+                        log.debug("%s: %s from %s (repeat %d): reusing %s", name, target, start, r, path)
+                        continue
+                    if why:
+                        log.warning("%s: running %s again: %s", name, path, why)
+                    record = run_episode(segmenter, cfg, str(target), str(start), r).record
+                    atomic_write_json(path, record)
+                    episodes.append(record)
+                    log.info("%s: %s from %s (repeat %d): %s (%s, %d steps)", name, target, start, r,
+                             "success" if record["success"] else "failure", record["stop_reason"], record["steps"])
+        results = {
+            "nav": {"ckpt": str(ckpt), "name": name, "zoo": None if model is None else name,
+                    "model_sha256": getattr(segmenter, "sha256", None),
+                    "run": {} if model is None else dict(model.run), "privacy": bool(segmenter.privacy),
+                    "render_size": int(cfg.render.size or segmenter.size),
+                    **{k: OmegaConf.to_container(cfg[k], resolve=True)
+                       for k in ("protocol", "algorithm", "robot", "world", "engine")},
+                    "trials": {"planned": planned_trials(cfg), "ran": len(episodes) - reused, "reused": reused},
+                    "ulrzoo_version": __version__},
+            "summary": summarize(episodes),
+            "wall_seconds": round(time.perf_counter() - t0, 2),
+        }
+        return atomic_write_json(folder / "results.json", results)
