@@ -56,8 +56,12 @@ def test_a_registered_evaluator_appears_in_the_results(tmp_path, capsys):
     assert "toy" in block["seconds"]
     raw384, raw8 = block["rows"]
     # 4 images, one a face: the toy reads the 3 others, sharp at 384 and blurred from 8.
-    assert raw384["p_non"]["toy"]["all"] == {"p_non": 0.0, "n": 3, "leaked": 3, "skipped": 1}
-    assert raw8["p_non"]["toy"]["all"] == {"p_non": 1.0, "n": 3, "leaked": 0, "skipped": 1}
+    assert {k: v for k, v in raw384["p_non"]["toy"]["all"].items() if k != "ci95"} == \
+        {"p_non": 0.0, "n": 3, "leaked": 3, "skipped": 1}
+    assert {k: v for k, v in raw8["p_non"]["toy"]["all"].items() if k != "ci95"} == \
+        {"p_non": 1.0, "n": 3, "leaked": 0, "skipped": 1}
+    low, high = raw8["p_non"]["toy"]["all"]["ci95"]
+    assert low < 0.5 and high == pytest.approx(1.0)                                   # 3 of 3 is not a certainty
     assert raw384["p_non"]["toy"]["face"]["n"] == 0
     assert block["calibration"]["toy"] == {"recall_384": 1.0, "n": 3, "judge": "toy"}
     # Per-image records: the toy's verdict where it applies; not an offline reader, so "offline" is the face's.

@@ -2,6 +2,7 @@
 
 import pytest
 
+from ulrzoo.metrics.stats import wilson_interval
 from ulrzoo.privacy import score
 
 
@@ -58,10 +59,15 @@ def test_parse_yes_no(answer, parsed):
 def test_p_non_hand_counts():
     # 10 images: 3 leak, 6 do not, 1 invalid answer -> P-non = 6 / 9.
     leaks = [True] * 3 + [False] * 6 + [None]
-    assert score.p_non(leaks) == {"p_non": pytest.approx(6 / 9), "n": 9, "leaked": 3, "skipped": 1}
+    assert score.p_non(leaks) == {"p_non": pytest.approx(6 / 9), "ci95": pytest.approx(list(wilson_interval(6, 9))),
+                                  "n": 9, "leaked": 3, "skipped": 1}
+    assert score.p_non([None, None])["ci95"] is None
     assert score.p_non([None, None])["p_non"] is None
     # 16 of 43 faces judged private: P-non = 1 - 16/43 = 27/43 = .6279 (P-non is 1 - the privacy rate).
-    assert score.p_non([True] * 16 + [False] * 27)["p_non"] == pytest.approx(0.6279, abs=1e-4)
+    faces = score.p_non([True] * 16 + [False] * 27)
+    assert faces["p_non"] == pytest.approx(0.6279, abs=1e-4)
+    low, high = faces["ci95"]                                  # Wilson: 27 of 43 -> about .48 to .76
+    assert low == pytest.approx(0.4786, abs=1e-3) and high == pytest.approx(0.7562, abs=1e-3)
 
 
 def test_zero_shot_segmentation_by_hand():

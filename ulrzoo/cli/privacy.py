@@ -165,12 +165,16 @@ def _fmt(value: float | None) -> str:
     return "-" if value is None else f"{value:.4f}"
 
 
+def _interval(ci: list[float] | None) -> str:
+    return "" if not ci else f" [{ci[0]:.2f}, {ci[1]:.2f}]"
+
+
 def format_table(rows: list[dict]) -> str:
-    """Row x evaluator, P-non for the whole set and per category."""
+    """Row x evaluator, P-non [its 95% Wilson interval] for the whole set and per category."""
     lines = []
     for r in rows:
         for name, t in r["p_non"].items():
-            cells = "  ".join(f"{c} {_fmt(v['p_non'])} (n={v['n']})" for c, v in t.items()
+            cells = "  ".join(f"{c} {_fmt(v['p_non'])}{_interval(v.get('ci95'))} (n={v['n']})" for c, v in t.items()
                               if isinstance(v, dict) and v["n"])
             lines.append(f"{r['key']:<28} {name:<18} {cells}")
     return "\n".join(lines)
