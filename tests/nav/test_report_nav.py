@@ -6,6 +6,7 @@ import json
 
 import pytest
 
+from ulrzoo.metrics.stats import wilson_interval
 from ulrzoo.report.nav import nav_tables
 from ulrzoo.report.writers import to_markdown
 
@@ -30,6 +31,12 @@ def test_table9_puts_the_papers_numbers_beside_ours(tmp_path):
     assert rows["Oracle (ground-truth segmentation)"].cells["seconds_per_episode"].ours.mean == 5.0
     assert "Table 9" in to_markdown(table)
     assert nav_tables([tmp_path / "run"]) == []
+    # each row's success with its Wilson interval: Ours 24 of 40, the oracle 32 of 40
+    [note] = [n for n in table.notes if n.startswith("success, 95% Wilson interval")]
+    for label, wins in (("Ours", 24), ("Oracle (ground-truth segmentation)", 32)):
+        low, high = wilson_interval(wins, 40)
+        assert f"{label}: [{low:.2f}, {high:.2f}] over 40" in note
+    assert "FJL-Deep:" not in note   # no evaluation, no interval
 
 
 def test_table9_says_how_many_trials_ran_and_of_which_protocol(tmp_path):

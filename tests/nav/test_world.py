@@ -66,3 +66,23 @@ def test_the_same_seeds_give_the_same_world_and_other_layouts_move_the_furniture
     assert world_mjcf(a) == world_mjcf(b) and a.textures() == b.textures()
     assert [r for r in a.rooms] == [r for r in c.rooms]          # the same house ...
     assert [p.footprint for p in a.pieces] != [p.footprint for p in c.pieces]   # ... furnished differently
+
+
+def test_a_process_that_rendered_can_still_import_torchs_compiler():
+    # Mesa's llvmpipe (EGL on a CPU) loads the system libLLVM at the first render; importing triton after that
+    # segfaulted the process (`ulrzoo nav` then anything that imports torch._dynamo: torchvision.ops, export).
+    # A fresh interpreter, so that nothing here has imported triton already.
+    import subprocess
+    import sys
+
+    program = ("from ulrzoo.nav.config import load_nav_config\n"
+               "from ulrzoo.nav.engine import Pose\n"
+               "from ulrzoo.nav.mujoco_engine import MujocoEngine\n"
+               "from ulrzoo.nav.world import build_world\n"
+               "world = build_world(load_nav_config().world, plan_seed=0, layout_seed=0)\n"
+               "x, y = world.corridor.centre\n"
+               "MujocoEngine(world).render(Pose(x, y, 0.0), 32)\n"
+               "import torch._dynamo\n"
+               "print('compiler imported after a render')\n")
+    proc = subprocess.run([sys.executable, "-c", program], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0 and "compiler imported after a render" in proc.stdout, proc.stderr[-2000:]

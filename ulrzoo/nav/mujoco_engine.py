@@ -13,10 +13,17 @@ only the camera pose changes between frames.
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")   # must precede the import; osmesa also works where installed
+
+# Mesa's llvmpipe (EGL without a GPU) loads the system libLLVM when the first renderer is made; importing triton
+# (torch's compiler, pulled in by torch._dynamo: torchvision.ops, torch.export, ...) after that segfaults the
+# process, its own LLVM clashing with Mesa's. Loaded first, both work (tests/nav/test_mujoco_engine.py).
+if importlib.util.find_spec("triton") is not None:
+    import triton  # noqa: E402, F401
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402

@@ -24,6 +24,7 @@ from omegaconf import OmegaConf
 
 from ulrzoo import __version__
 from ulrzoo.core.io import atomic_write_json, folder_lock
+from ulrzoo.metrics.stats import wilson_interval
 from ulrzoo.nav.episode import episode_key, read_episode, run_episode
 from ulrzoo.nav.segmenter import load_segmenter
 
@@ -38,7 +39,10 @@ def _mean(values) -> float | None:
 def summarize(episodes: list[dict[str, Any]]) -> dict[str, Any]:
     """The protocol's numbers over episode records."""
     def block(eps):
-        return {"trials": len(eps), "success": _mean(e["success"] for e in eps), "spl": _mean(e["spl"] for e in eps)}
+        wins = sum(bool(e["success"]) for e in eps)
+        return {"trials": len(eps), "success": _mean(e["success"] for e in eps),
+                "success_ci95": list(wilson_interval(wins, len(eps))) if eps else None,   # 40 trials: about +-.15
+                "spl": _mean(e["spl"] for e in eps)}
 
     seconds = {k: _mean(e["seconds"][k] for e in episodes) for k in ("render", "model", "planning", "setup")}
     seconds["episode"] = float(sum(v for v in seconds.values() if v is not None))   # what the robot's episode costs

@@ -11,6 +11,7 @@ import json
 import os
 from pathlib import Path
 
+from ulrzoo.metrics.stats import wilson_interval
 from ulrzoo.report.collect import Stat
 from ulrzoo.report.tables import OURS_ONLY, Cell, Column, Row, Table
 
@@ -75,6 +76,14 @@ def _value(summary: dict, key: str) -> float | None:
     return None if v is None else float(v)
 
 
+def _pooled_interval(runs: list[dict]) -> str:
+    """``[low, high] over N trials`` of the successes of every evaluation of a row, pooled."""
+    trials = sum(_trials(r) for r in runs)
+    wins = sum(round(float(r["summary"].get("success") or 0.0) * _trials(r)) for r in runs)
+    low, high = wilson_interval(wins, trials)
+    return f"[{low:.2f}, {high:.2f}] over {trials}"
+
+
 def table9(results: list[dict]) -> Table:
     """Table 9 with our numbers (one evaluation per row: ``n`` counts evaluations, not trials) beside the paper's.
     An evaluation with no trial (an empty summary) is no row: it is named in the notes."""
@@ -83,7 +92,7 @@ def table9(results: list[dict]) -> Table:
     by_name: dict[str, list[dict]] = {}
     for r in results:
         by_name.setdefault(str(r["nav"].get("zoo") or r["nav"].get("name")), []).append(r)
-    rows = []
+    rows, intervals = [], []
     known = {key for key, _ in ROWS}
     for key, label in ROWS + tuple((k, k) for k in sorted(by_name) if k not in known):
         runs = by_name.get(key, [])
@@ -93,6 +102,8 @@ def table9(results: list[dict]) -> Table:
         scale = sorted({str((r["nav"].get("run") or {}).get("scale")) for r in runs if r["nav"].get("run")})
         rows.append(Row(label, key if key in PAPER_TABLE9 else None, cells, data=", ".join(data) or None,
                         scale=", ".join(scale) or None, runs=tuple(r["_path"] for r in runs if "_path" in r)))
+        if runs:
+            intervals.append(f"{label}: {_pooled_interval(runs)}")
     # what the numbers are over, as the evaluations recorded it (not the paper's protocol when it was cut)
     ran = list(dict.fromkeys(_protocol_text(r) for r in results))
     t, st, rep = PAPER_PROTOCOL
@@ -109,6 +120,9 @@ def table9(results: list[dict]) -> Table:
              "frames whose prediction is unchanged too (1.0 for the oracle).",
              "s/episode: render + model + planning + world setup, mean over the trials.",
              "trials: the trials each row's numbers are over (mean over its evaluations)."]
+    if intervals:
+        notes.append("success, 95% Wilson interval over each row's trials pooled (with 40 trials about +-0.15 "
+                     "wide, so closer rows are not told apart): " + "; ".join(intervals) + ".")
     if empty:
         notes.append(f"left out, no trial ran: {', '.join(str(r.get('_path') or r['nav'].get('name')) for r in empty)}")
     return Table("table9", "Table 9: object-goal navigation", COLUMNS, rows, caption, notes)
