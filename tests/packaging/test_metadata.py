@@ -61,11 +61,16 @@ def test_the_walk_sees_the_imports_it_must():
     assert {"torch", "yaml", "tqdm", "safetensors", "huggingface_hub", "PIL"} <= names
 
 
+# Imported only when another package brought them, never required: module -> why.
+WHEN_PRESENT = {"triton": "torch's compiler, installed with torch on Linux: loaded before MuJoCo's renderer so the two "
+                          "LLVMs do not clash (nav/mujoco_engine.py); absent, nothing needs it"}
+
+
 @pytest.mark.parametrize("path", MODULES, ids=lambda p: str(p.relative_to(PACKAGE)))
 def test_every_import_is_a_declared_dependency(path):
     names = declared()
     undeclared = {}
-    for module in sorted(third_party_imports(path)):
+    for module in sorted(third_party_imports(path) - WHEN_PRESENT.keys()):
         dists = {canonical(d) for d in distributions().get(module, [])}
         if not dists & names:
             undeclared[module] = sorted(dists) or ["(not installed)"]
