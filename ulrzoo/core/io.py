@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import math
 import os
 import re
@@ -15,6 +16,8 @@ from pathlib import Path
 from typing import Any
 
 import torch
+
+log = logging.getLogger(__name__)
 
 
 def current_umask() -> int:
@@ -149,9 +152,6 @@ def folder_lock(folder: Path, what: str) -> Iterator[bool]:
     folder waits for the first: otherwise both read what is there and the later write silently drops the
     earlier one's. Yields whether it waited. The lock is ``flock`` on the folder itself, so nothing is left in it
     (a ``.lock`` file where there is no flock). ``folder`` must exist."""
-    import logging
-
-    log = logging.getLogger(__name__)
     try:
         import fcntl
     except ImportError:   # no flock (Windows): a lock file in the folder

@@ -19,9 +19,6 @@ class _CurrentStderr(logging.StreamHandler):
     with: a stream captured by a test (or replaced by a tool) and closed since would otherwise turn every later
     message into a "--- Logging error ---" traceback."""
 
-    def __init__(self) -> None:
-        super().__init__()
-
     @property
     def stream(self):  # noqa: ANN201 - the StreamHandler attribute, read at each emit
         return sys.stderr
