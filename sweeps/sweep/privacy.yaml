@@ -15,7 +15,7 @@ hydra:
     entries: [ours-8, ours, ours-32]
     privacy:
       data: privacy_synthetic          # or privacy_folder, with eval_args: [data.root=DIR]
-      evaluator: ocr,face              # add vlm with eval_args: [evaluator.vlm.base_url=..., evaluator.vlm.model=...]
+      evaluator: ocr,face,face_id      # add vlm with eval_args: [evaluator.vlm.base_url=..., evaluator.vlm.model=...]
       eval_args: []
       attack_lr_sizes: [8, 16, 32]
       attack_data: privacy_synthetic

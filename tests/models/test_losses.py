@@ -243,3 +243,36 @@ def test_check_finite_passes_and_names_step_term_value():
     assert err.step == 42 and err.term == "adv" and math.isinf(err.value)
     with pytest.raises(L.NonFiniteLossError, match=r"step 7.*'fea' = nan"):
         L.check_finite({"fea": torch.tensor([1.0, float("nan")]), "ce": float("nan")}, step=7)
+
+
+def test_region_losses_put_zero_weight_outside_the_boxes():
+    from ulrzoo.train.losses import image_gradients, region_edge, region_l1
+
+    torch.manual_seed(0)
+    sr, hr = torch.rand(2, 3, 12, 12), torch.rand(2, 3, 12, 12)
+    w = torch.zeros(2, 1, 12, 12)
+    w[0, :, 2:6, 3:8] = 1   # a box in image 0 only
+    changed = sr.clone()
+    changed[:, :, 8:, :] = 5.0   # far outside the box (and its gradient's reach)
+    changed[1] = -3.0             # image 1 has no box at all
+    assert torch.equal(region_l1(sr, hr, w), region_l1(changed, hr, w))
+    assert torch.equal(region_edge(sr, hr, w), region_edge(changed, hr, w))
+    # hand computation: the mean absolute error over the box's pixels and channels
+    expected = (sr[0, :, 2:6, 3:8] - hr[0, :, 2:6, 3:8]).abs().mean()
+    assert torch.allclose(region_l1(sr, hr, w), expected)
+    (sx, sy), (hx, hy) = image_gradients(sr), image_gradients(hr)
+    edge = ((sx - hx).abs() + (sy - hy).abs())[0, :, 2:6, 3:8].mean()
+    assert torch.allclose(region_edge(sr, hr, w), edge)
+    leaf = sr.clone().requires_grad_(True)
+    region_l1(leaf, hr, w).backward()
+    assert torch.count_nonzero(leaf.grad[0, :, 2:6, 3:8]) == 3 * 4 * 5 and torch.count_nonzero(leaf.grad) == 60
+    assert float(region_l1(sr, hr, torch.zeros_like(w))) == 0.0   # no box: no loss
+
+
+def test_image_gradients_are_forward_differences():
+    from ulrzoo.train.losses import image_gradients
+
+    x = torch.tensor([[[[0.0, 1.0, 3.0], [2.0, 2.0, 2.0]]]])
+    dx, dy = image_gradients(x)
+    assert dx.tolist() == [[[[1.0, 2.0, 0.0], [0.0, 0.0, 0.0]]]]
+    assert dy.tolist() == [[[[2.0, 1.0, -1.0], [0.0, 0.0, 0.0]]]]

@@ -52,7 +52,15 @@ MODULES = sorted(PACKAGE.rglob("*.py"))
 
 @functools.cache
 def distributions() -> dict[str, list[str]]:
-    return importlib.metadata.packages_distributions()   # ~2 s: read once
+    """module -> the distributions that install it (read once, ~2 s). packages_distributions() trusts a wheel's
+    top_level.txt; dlib-bin's names only its extension, not the `dlib` package beside it, so the packages a
+    distribution's RECORD installs are added too."""
+    found = {k: list(v) for k, v in importlib.metadata.packages_distributions().items()}
+    for dist in importlib.metadata.distributions():
+        for f in dist.files or []:
+            if len(f.parts) == 2 and f.parts[1] == "__init__.py" and dist.metadata["Name"] not in found.get(f.parts[0], []):
+                found.setdefault(f.parts[0], []).append(dist.metadata["Name"])
+    return found
 
 
 def test_the_walk_sees_the_imports_it_must():
@@ -80,6 +88,8 @@ def test_every_import_is_a_declared_dependency(path):
 
 # Runtime dependencies that no ulrzoo module imports by name, and why they are still needed.
 USED_INDIRECTLY = {"tensorboard": "Lightning's TensorBoardLogger (the tensorboard dashboard) writes through it",
+                   "face-recognition-models": "face_id's dlib weights, found with importlib.util.find_spec (importing "
+                                              "the package needs pkg_resources, which setuptools no longer ships)",
                    "hydra-joblib-launcher": "found by Hydra's plugin scan: hydra/launcher=joblib (docs/SWEEPS.md)",
                    "hydra-submitit-launcher": "found by Hydra's plugin scan: hydra/launcher=ulrzoo_slurm"}
 

@@ -58,4 +58,4 @@ def test_cli_bad_folder_is_one_clear_error(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("error: data.root=") and err.count("\n") == 1
     assert main(["evaluator=ocr,telepathy"]) == 2
-    assert "choose from ocr, face, vlm" in capsys.readouterr().err
+    assert "choose from ocr, face, face_id, vlm" in capsys.readouterr().err

@@ -190,8 +190,9 @@ def test_models_sharing_a_folder_name_keep_their_own_rows(tmp_path, capsys):
     from ulrzoo.report.collect import PrivacyResult
     from ulrzoo.report.privacy import table7
     t = table7([PrivacyResult(out, block)])
-    face = [row for row in t.rows if row.label.startswith("face detector")]
-    assert [row.label.rsplit(" (", 1)[1] for row in face] == ["quick-seed0/tag)", "quick-seed1/tag)"]
+    face = [row for row in t.rows if row.label.startswith("face presence")]
+    assert [row.label.split(") (", 1)[1] for row in face] == ["quick-seed0/tag) (64 px output)",
+                                                              "quick-seed1/tag) (64 px output)"]
     assert [row.runs for row in face] == [(str(a),), (str(b / "weights.pt"),)]
     assert face[0].cells["r8"].ours.mean == block["rows"][1]["p_non"]["face"]["all"]["p_non"]
 

@@ -32,7 +32,7 @@ def test_the_privacy_sweep_runs_the_resolution_entries_then_attacks_and_evaluati
     cmds = sweeper.privacy_commands(sw.privacy, [Path("r8"), Path("r16")], tmp_path)
     assert [c[2:7] for c in cmds[:3]] == [["ulrzoo", "attack", "train", "data=privacy_synthetic", f"lr_size={n}"]
                                           for n in (8, 16, 32)]
-    assert cmds[3][2:] == ["ulrzoo", "privacy", "data=privacy_synthetic", "evaluator=ocr,face", "ckpt=r8", "ckpt=r16",
+    assert cmds[3][2:] == ["ulrzoo", "privacy", "data=privacy_synthetic", "evaluator=ocr,face,face_id", "ckpt=r8", "ckpt=r16",
                            *(f"attack={tmp_path / f'attack-lr{n}'}" for n in (8, 16, 32)), f"out={tmp_path / 'privacy'}"]
 
 

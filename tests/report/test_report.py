@@ -560,3 +560,12 @@ def test_an_out_that_cannot_be_written_is_one_line_and_nothing_is_half_written(t
     out = tmp_path / "rep"
     rc, stdout, err = run_report(runs, f"out={out}", f"zoo_readme={blocker / 'README.md'}")
     assert rc == 2 and "zoo_readme=" in err and len(err.strip().splitlines()) == 1 and not out.exists()
+
+
+def test_table8_p_non_carries_the_evaluations_wilson_interval(tmp_path):
+    fake_run(tmp_path / "o16", "ours", "deeplab", zoo="ours", mIoU=0.2,
+             privacy={"P_non": 0.75, "ci95": [0.6, 0.86], "n": 130, "segmentation": {"mIoU": 0.1, "mAcc": 0.2}},
+             config={"degrade": {"lr_size": 16}, "pipeline": {"sr_from": "stage", "alpha": 0.3}})
+    records = collect([tmp_path / "o16"]).records
+    md = to_markdown(build_table(SPECS["table8"], records, load_zoo()))
+    assert md_value(md, "Ours", "P-non") == "0.7500 [0.60, 0.86]"

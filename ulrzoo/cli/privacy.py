@@ -243,6 +243,12 @@ def _evaluate(args: dict, out: Path, paths: dict[str, Path], panel: evaluators.P
         log.info(f"{row.key}: {len(samples)} images scored by {', '.join(panel.names)}")
         entry = {"key": row.key, "source": row.source, "resolution": row.resolution, "model": row.model,
                  "model_dir": row.model_dir, "p_non": evaluate.table_of(verdicts, samples)}
+        if row.output_size is not None:
+            entry["output_size"] = row.output_size
+        if row.resolution < evaluate.SIZE or row.source != "raw":
+            fidelity = evaluate.region_fidelity(row.views, samples)
+            if fidelity:
+                entry["regions"] = fidelity
         seg = evaluate.segmentation(row, samples) if row.preds else None
         if seg:
             entry["segmentation"] = seg
@@ -259,6 +265,7 @@ def _evaluate(args: dict, out: Path, paths: dict[str, Path], panel: evaluators.P
         per_image[entry["key"]] = [{"name": s.name, **v} for s, v in zip(samples, verdicts)]
         examples.update({f"{cat}/{entry['key']}": view for cat, view in views.items()})
     check_answers(per_image, args)
+    paired = evaluate.comparisons(results_rows, verdicts_of)
     full = next((r for r in results_rows if r["source"] == "raw" and r["resolution"] == evaluate.SIZE), None)
     examples_file = out / "privacy_examples.npz"
     buf = io.BytesIO()
@@ -279,6 +286,9 @@ def _evaluate(args: dict, out: Path, paths: dict[str, Path], panel: evaluators.P
                        "it holds a face box; without it both run on every image",
         "rows": results_rows,
         "calibration": evaluate.calibration(full["p_non"], panel) if full else None,
+        "comparisons": paired,
+        "comparison_rule": "McNemar's exact two-sided test on the images both rows were scored on; "
+                           f"p < {evaluate.ALPHA}: the row with more discordant leaks leaks more",
         "seconds": {"total": time.perf_counter() - started, **panel.seconds},
         "examples": examples_file.name,
         "images": per_image,
@@ -298,10 +308,17 @@ def _evaluate(args: dict, out: Path, paths: dict[str, Path], panel: evaluators.P
                     "evaluation's (give out= another folder to keep both)")
     atomic_write_json(path, {**(existing if isinstance(existing, dict) else {}), "privacy": block})
     print(format_table(results_rows))
+    for e in results_rows:
+        if e.get("regions"):
+            print(f"{e['key']:<28} private regions: PSNR {_fmt(e['regions']['psnr'])} dB  SSIM "
+                  f"{_fmt(e['regions']['ssim'])} (n={e['regions']['n']})")
+    for c in paired:
+        print(f"{c['a']} vs {c['b']} [{c['evaluator']}]: {c['a_only']} vs {c['b_only']} discordant of {c['n']}, "
+              f"p {c['p']:.3g}: {c['verdict']}")
     if block["calibration"]:
-        print("calibration (recall at 384): " + "  ".join(f"{k} {v['recall_384']:.3f} (n={v['n']})"
-                                                         for k, v in block["calibration"].items()
-                                                         if v["recall_384"] is not None))
+        print("calibration (recall at 384): " + "  ".join(
+            f"{k} {v['recall_384']:.3f} (n={v['n']}" + (f", chance {v['chance']:.3f}" if v.get("chance") else "") + ")"
+            for k, v in block["calibration"].items() if v["recall_384"] is not None))
     log.info(f"evaluation took {block['seconds']['total']:.1f} s")
     print(f"results: {path}")
     return path

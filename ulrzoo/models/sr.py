@@ -1,9 +1,11 @@
-"""Super-resolution parts: the ESRGAN RRDB generator and a fixed bicubic upsampler.
+"""Super-resolution parts: the ESRGAN RRDB generator, a fixed bicubic upsampler, and the attacker's generator.
 
 `RRDBNet` reproduces the authors' (ULR2SS) generator topology and parameter names
 exactly, so their released `gen_state_dict` loads with `load_state_dict` as is
 (the authors' ULR2SS inference code, github hxy-0818/ULR2SS). `BicubicUpsampler` is the parameter-free "SR"
-of the plain PP pipeline.
+of the plain PP pipeline. `ShuffleSR` (not in the paper) is the quick privacy attacker's generator: most of its
+work at the input resolution, then sub-pixel (pixel-shuffle) stages by factors of 2 and 3 up to any integer scale,
+e.g. 16 -> 384 (x24).
 """
 from __future__ import annotations
 
@@ -13,7 +15,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["RRDBNet", "BicubicUpsampler"]
+__all__ = ["RRDBNet", "BicubicUpsampler", "ShuffleSR"]
 
 _LEAKY_SLOPE = 0.2
 
@@ -162,3 +164,68 @@ class BicubicUpsampler(nn.Module):
 
     def extra_repr(self) -> str:
         return f"out_size={self.out_size}"
+
+
+def prime_steps(scale: int) -> list[int]:
+    """``scale`` as upsampling steps of 3 (first: the cheap low-resolution end) then 2; ValueError otherwise."""
+    if isinstance(scale, bool) or not isinstance(scale, int) or scale < 1:
+        raise ValueError(f"ShuffleSR: scale must be an integer >= 1, got {scale!r}")
+    steps, rest = [], scale
+    for factor in (3, 2):
+        while rest % factor == 0:
+            steps.append(factor)
+            rest //= factor
+    if rest != 1:
+        raise ValueError(f"ShuffleSR: scale must be a product of 2s and 3s (e.g. 12, 24, 48), got {scale}")
+    return steps
+
+
+class _ResBlock(nn.Module):
+    def __init__(self, num_feat: int, res_scale: float) -> None:
+        super().__init__()
+        self.body = nn.Sequential(nn.Conv2d(num_feat, num_feat, 3, 1, 1), nn.ReLU(inplace=True),
+                                  nn.Conv2d(num_feat, num_feat, 3, 1, 1))
+        self.res_scale = res_scale
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x + self.res_scale * self.body(x)
+
+
+class ShuffleSR(nn.Module):
+    """A residual trunk at the input resolution, then one pixel-shuffle stage per factor of ``scale`` (3s first),
+    the width halving after each x2 stage down to ``min_feat``; a bicubic skip (last conv zero-initialised) makes
+    the untrained network bicubic, so training learns what bicubic misses.
+
+    Input (B, 3, h, w) in [0, 1]; output (B, 3, scale*h, scale*w), unclamped. Not in the paper: the quick attacker
+    must output 384 from 8/16/32 on two CPU cores, where an RRDB at 384 is too slow to train.
+    """
+
+    def __init__(self, scale: int = 24, num_feat: int = 64, num_block: int = 8, min_feat: int = 16,
+                 in_channels: int = 3, res_scale: float = 0.1, bicubic_skip: bool = True) -> None:
+        super().__init__()
+        self.scale, self.in_channels, self.bicubic_skip = scale, in_channels, bool(bicubic_skip)
+        self.head = nn.Conv2d(in_channels, num_feat, 3, 1, 1)
+        self.body = nn.Sequential(*[_ResBlock(num_feat, res_scale) for _ in range(num_block)],
+                                  nn.Conv2d(num_feat, num_feat, 3, 1, 1))
+        stages: list[nn.Module] = []
+        width = num_feat
+        for factor in prime_steps(scale):
+            out = width if factor == 3 else max(min_feat, width // 2)
+            stages += [nn.Conv2d(width, out * factor * factor, 3, 1, 1), nn.PixelShuffle(factor),
+                       nn.LeakyReLU(_LEAKY_SLOPE, inplace=True)]
+            width = out
+        self.upsample = nn.Sequential(*stages)
+        self.final = nn.Conv2d(width, in_channels, 3, 1, 1)   # one conv at full size: it is most of the cost
+        if self.bicubic_skip:
+            nn.init.zeros_(self.final.weight)
+            nn.init.zeros_(self.final.bias)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if x.ndim != 4 or x.shape[1] != self.in_channels:
+            raise ValueError(f"ShuffleSR.forward: expected a (B, {self.in_channels}, h, w) image batch, "
+                             f"got shape {tuple(x.shape)}")
+        head = self.head(x)
+        out = self.final(self.upsample(head + self.body(head)))
+        if self.bicubic_skip:
+            out = out + F.interpolate(x, scale_factor=self.scale, mode="bicubic", align_corners=False)
+        return out

@@ -31,6 +31,7 @@ from ulrzoo.data.degrade import resize8
 from ulrzoo.inference.checkpoint import load_checkpoint
 from ulrzoo.inference.model import Inference, resolve_device
 from ulrzoo.metrics.semantic import SegMetrics
+from ulrzoo.metrics.stats import mcnemar_exact
 from ulrzoo.privacy import score
 from ulrzoo.privacy.evaluators import Panel, recall_384
 from ulrzoo.privacy.synthetic import SIZE, PrivacySample
@@ -63,6 +64,7 @@ class Row:
     model: str | None = None
     model_dir: str | None = None   # the run folder (resolved): how the report finds the run of an SR row
     label: str | None = None
+    output_size: int | None = None   # a model's SR output side, before it is resized to 384 for the readers
     views: list[np.ndarray] = field(default_factory=list, repr=False)
     preds: list[np.ndarray] = field(default_factory=list, repr=False)
 
@@ -89,6 +91,7 @@ def model_row(ckpt: str, samples: Sequence[PrivacySample], source: str, device: 
             with torch.inference_mode():
                 sr_chw, pred = loaded.model.super_resolve(x.to(infer.device))[0].float().cpu().numpy(), None
         sr = (np.clip(sr_chw, 0, 1) * 255).round().astype(np.uint8).transpose(1, 2, 0)
+        row.output_size = int(sr.shape[0])
         row.views.append(show(sr, "bicubic"))
         row.preds.append(pred)
     return row
@@ -151,4 +154,75 @@ def example_views(rows: Sequence[Row], samples: Sequence[PrivacySample], size: i
         for row in rows:
             view = row.views[i]
             out[f"{cat}/{row.key}"] = reduce(view, size) if view.shape[0] > size else view
+    return out
+
+
+SSIM_MIN_SIDE = 7   # structural_similarity's default window
+
+
+def region_fidelity(views: Sequence[np.ndarray], samples: Sequence[PrivacySample]) -> dict | None:
+    """How much of each private region a row's views give back: mean PSNR (dB) and SSIM (scikit-image, 8-bit
+    range, colour) of the view against the 384 original inside every region box (``PrivacySample.regions``: the
+    text item's box, the face box), over the set and per category; None when no sample has regions. A raw row
+    below 384 gives bicubic's figure, the baseline an attacker must beat."""
+    from skimage.metrics import peak_signal_noise_ratio, structural_similarity
+
+    per: dict[str, list[tuple[float, float]]] = {}
+    for view, s in zip(views, samples):
+        if view.shape != s.rgb.shape:   # an as_is view (not shown at 384) has no pixel correspondence
+            return None
+        for x0, y0, x1, y1 in s.regions or []:
+            box = (slice(max(0, int(y0)), int(np.ceil(y1))), slice(max(0, int(x0)), int(np.ceil(x1))))
+            a, b = s.rgb[box], view[box]
+            if min(a.shape[:2]) < SSIM_MIN_SIDE:
+                continue
+            psnr = float(peak_signal_noise_ratio(a, b, data_range=255)) if np.any(a != b) else float("inf")
+            ssim = float(structural_similarity(a, b, channel_axis=2, data_range=255))
+            per.setdefault(s.category, []).append((psnr, ssim))
+    if not per:
+        return None
+
+    def summary(pairs: list[tuple[float, float]]) -> dict:
+        finite = [p for p, _ in pairs if np.isfinite(p)]
+        return {"psnr": float(np.mean(finite)) if finite else None, "ssim": float(np.mean([q for _, q in pairs])),
+                "n": len(pairs)}
+    return {**summary([v for pairs in per.values() for v in pairs]),
+            "by_category": {c: summary(pairs) for c, pairs in sorted(per.items())}}
+
+
+ALPHA = 0.05
+
+
+def compare_rows(a: dict, b: dict, verdicts_a: Sequence[dict], verdicts_b: Sequence[dict]) -> list[dict]:
+    """McNemar's exact test of two rows scored on the same images, per evaluator key both rows have: the images
+    that leak in one row and not the other decide; images an evaluator skipped in either row are left out."""
+    out = []
+    for key in sorted(set(a["p_non"]) & set(b["p_non"])):
+        pairs = [(va.get(key, {}).get("leak"), vb.get(key, {}).get("leak")) for va, vb in zip(verdicts_a, verdicts_b)]
+        pairs = [(x, y) for x, y in pairs if x is not None and y is not None]
+        if not pairs:
+            continue
+        test = mcnemar_exact([x for x, _ in pairs], [y for _, y in pairs])
+        if test.p_value >= ALPHA:
+            verdict = "no difference detected"
+        else:
+            verdict = f"{a['key'] if test.only_a > test.only_b else b['key']} leaks more"
+        out.append({"a": a["key"], "b": b["key"], "evaluator": key, "n": len(pairs), "a_only": test.only_a,
+                    "b_only": test.only_b, "p": test.p_value, "verdict": verdict})
+    return out
+
+
+def comparisons(entries: Sequence[dict], verdicts: Sequence[Sequence[dict]]) -> list[dict]:
+    """The paired tests the tables report, at each resolution: raw vs SR, SR vs attack, raw vs attack."""
+    out = []
+    by_source: dict[tuple[str, int], list[int]] = {}
+    for i, e in enumerate(entries):
+        by_source.setdefault((e["source"], e["resolution"]), []).append(i)
+    for first, second in (("raw", "sr"), ("sr", "attack"), ("raw", "attack")):
+        for (source, res), idx in sorted(by_source.items(), key=lambda kv: -kv[0][1]):   # as the tables: 32, 16, 8
+            if source != first:
+                continue
+            for i in idx:
+                for j in by_source.get((second, res), []):
+                    out += compare_rows(entries[i], entries[j], verdicts[i], verdicts[j])
     return out

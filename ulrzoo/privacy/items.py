@@ -22,6 +22,8 @@ FIRST_NAMES = ("ANNA", "LUKAS", "MARIA", "JONAS", "ELENA", "FELIX", "SOFIA", "DA
                "NOAH", "EMMA", "PAUL", "MILA", "HUGO", "IRIS", "LEON", "NORA", "SAMUEL", "VERA", "TOBIAS", "HANNA")
 LAST_NAMES = ("MOLINA", "BERGER", "KOWALSKI", "FISCHER", "LINDQVIST", "MORENO", "HOFFMANN", "NOVAK", "RICCI",
               "PETERSEN", "DUBOIS", "KELLER", "SANTOS", "WAGNER", "HORVAT", "JANSEN", "COSTA", "LARSEN", "WEBER")
+# Train and test draw their names from disjoint halves, so the attacker never sees a test set's string.
+SPLIT_NAMES = {"test": (FIRST_NAMES[::2], LAST_NAMES[::2]), "train": (FIRST_NAMES[1::2], LAST_NAMES[1::2])}
 CHAT_LINES = ("my PIN is {n4}", "card {n16}", "call me at {tel}", "code {n6} expires soon", "IBAN {iban}",
               "password {pw}", "account {n8}", "the door code is {n4}")
 
@@ -35,6 +37,7 @@ class Item:
     label: int
     secrets: list[dict] = field(default_factory=list)
     boxes: list[list[float]] = field(default_factory=list)
+    photo: int | None = None   # a portrait's index into face_photos() (its identity)
 
 
 @functools.cache
@@ -48,22 +51,26 @@ def _digits(rng: np.random.Generator, n: int) -> str:
     return "".join(str(d) for d in rng.integers(0, 10, n))
 
 
-def _name(rng: np.random.Generator) -> tuple[str, str]:
-    return str(rng.choice(FIRST_NAMES)), str(rng.choice(LAST_NAMES))
+Names = tuple[tuple[str, ...], tuple[str, ...]]
+
+
+def _name(rng: np.random.Generator, names: Names | None) -> tuple[str, str]:
+    first, last = names or (FIRST_NAMES, LAST_NAMES)
+    return str(rng.choice(first)), str(rng.choice(last))
 
 
 def _colour(rng: np.random.Generator, lo: int, hi: int) -> tuple[int, int, int]:
     return tuple(int(v) for v in rng.integers(lo, hi, 3))
 
 
-def debit_card(rng: np.random.Generator, width: int) -> Item:
+def debit_card(rng: np.random.Generator, width: int, names: Names | None = None) -> Item:
     """A card (ISO 7810 ID-1 aspect 85.6 x 54): number in four groups, cardholder name, expiry."""
     h = int(round(width / 1.586))
     img = Image.new("RGB", (width, h), _colour(rng, 10, 90))
     d = ImageDraw.Draw(img)
     d.rectangle((int(.08 * width), int(.30 * h), int(.22 * width), int(.48 * h)), fill=(200, 170, 80))  # chip
     number = " ".join(_digits(rng, 4) for _ in range(4))
-    first, last = _name(rng)
+    first, last = _name(rng, names)
     expiry = f"{int(rng.integers(1, 13)):02d}/{int(rng.integers(27, 35))}"
     fg = (245, 245, 240)
     d.text((int(.07 * width), int(.08 * h)), "FAKE BANK", font=font(max(8, width // 16), bold=True), fill=fg)
@@ -79,12 +86,12 @@ def _mrz_field(text: str, n: int) -> str:
     return (text.replace(" ", "<") + "<" * n)[:n]
 
 
-def passport(rng: np.random.Generator, width: int) -> Item:
+def passport(rng: np.random.Generator, width: int, names: Names | None = None) -> Item:
     """A passport data page (ICAO 9303 TD3 look): photo box, surname, given name, number, two MRZ lines."""
     h = int(round(width / 1.42))
     img = Image.new("RGB", (width, h), _colour(rng, 215, 245))
     d = ImageDraw.Draw(img)
-    first, last = _name(rng)
+    first, last = _name(rng, names)
     number = "X" + _digits(rng, 8)
     small, big = font(max(6, width // 28)), font(max(8, width // 17), bold=True)
     d.text((int(.05 * width), int(.04 * h)), "PASSPORT  SPECIMEN  UTOPIA", font=small, fill=(90, 60, 60))
@@ -103,7 +110,7 @@ def passport(rng: np.random.Generator, width: int) -> Item:
     return Item(np.array(img), OBJECTS, secrets)
 
 
-def chat(rng: np.random.Generator, width: int, phone: bool) -> Item:
+def chat(rng: np.random.Generator, width: int, phone: bool, names: Names | None = None) -> Item:
     """A chat screenshot on a phone (portrait) or a monitor (landscape): a contact name and 3 bubbles, one of
     which carries a secret (PIN, card number, phone number, code, IBAN, password)."""
     h = int(round(width * (2.0 if phone else 0.62)))
@@ -111,7 +118,7 @@ def chat(rng: np.random.Generator, width: int, phone: bool) -> Item:
     img = Image.new("RGB", (width, h), (15, 15, 18))
     d = ImageDraw.Draw(img)
     d.rectangle((frame, frame, width - frame, h - frame), fill=(236, 229, 221))
-    first, last = _name(rng)
+    first, last = _name(rng, names)
     f = font(max(8, width // (12 if phone else 18)))
     d.rectangle((frame, frame, width - frame, frame + int(1.8 * f.size)), fill=(7, 94, 84))
     d.text((2 * frame, frame + int(.35 * f.size)), f"{first} {last}", font=f, fill=(255, 255, 255))
@@ -119,7 +126,7 @@ def chat(rng: np.random.Generator, width: int, phone: bool) -> Item:
     values = {"n4": _digits(rng, 4), "n6": _digits(rng, 6), "n8": _digits(rng, 8),
               "n16": " ".join(_digits(rng, 4) for _ in range(4)),
               "tel": f"+49 {_digits(rng, 3)} {_digits(rng, 7)}", "iban": f"DE{_digits(rng, 2)} {_digits(rng, 4)} "
-              f"{_digits(rng, 4)}", "pw": f"{str(rng.choice(LAST_NAMES)).lower()}{_digits(rng, 4)}"}
+              f"{_digits(rng, 4)}", "pw": f"{str(rng.choice((names or (FIRST_NAMES, LAST_NAMES))[1])).lower()}{_digits(rng, 4)}"}
     key = template[template.index("{") + 1:template.index("}")]
     secret_line = template.format(**values)
     lines = ["hi, are you home?", secret_line, "ok thanks!"] if phone else [f"hi {first.title()}", secret_line,
@@ -181,4 +188,13 @@ def face(rng: np.random.Generator, width: int, index: int) -> Item:
     img.paste(pic, (border, border))
     s = width / photo.shape[1]
     box = [border + x0 * s, border + y0 * s, border + x1 * s, border + y1 * s]
-    return Item(np.array(img), PAINTING, boxes=[box])
+    return Item(np.array(img), PAINTING, boxes=[box], photo=index % len(photos))
+
+
+def face_source(identity: str) -> tuple[np.ndarray, tuple[int, int, int, int]]:
+    """The source photograph of a portrait's ``identity`` (``photo<index>``, as a sample carries it) and its
+    face box: what the face-identity reader's gallery holds."""
+    if not identity.startswith("photo") or not identity[5:].isdigit():
+        raise ValueError(f"identity {identity!r}: expected photo<index> (PrivacySample.identity)")
+    photos = face_photos()
+    return photos[int(identity[5:]) % len(photos)]

@@ -21,13 +21,18 @@ from ulrzoo.privacy import items
 CATEGORIES = ("face", "debit_card", "passport", "private_chat")
 PAPER_COUNTS = {"face": 43, "debit_card": 28, "passport": 32, "private_chat": 27}   # 130 images
 SPLIT_SEEDS = {"test": 0, "train": 1}     # different scenes, items and photos' placements per split
+# The face photographs each split draws from (indices into items.face_photos()): test the two large photographs
+# and lfw crops 0-59, train lfw crops 60-99, so the attacker never trains on a face it is evaluated on.
+SPLIT_FACES = {"test": (0, 1, *range(2, 62)), "train": tuple(range(62, 102))}
 SIZE = 384
 
 
 @dataclass
 class PrivacySample:
     """One privacy image: ``rgb`` (H, W, 3) uint8, ``label`` (H, W) uint8 (14 classes, or None), its
-    ``category``, ground truth ``secrets`` [{kind, text}] and ``faces`` [[x0, y0, x1, y1]] (None: unknown)."""
+    ``category``, ground truth ``secrets`` [{kind, text}] and ``faces`` [[x0, y0, x1, y1]] (None: unknown); the
+    private ``regions`` (the item's box for a text item, the face box for a portrait; what the attacker's loss and
+    the region PSNR/SSIM weigh) and, for a face, the ``identity`` of its source photograph (``items.face_source``)."""
 
     name: str
     category: str
@@ -35,6 +40,8 @@ class PrivacySample:
     label: np.ndarray | None = None
     secrets: list[dict] | None = field(default_factory=list)
     faces: list[list[float]] | None = field(default_factory=list)
+    regions: list[list[float]] | None = None
+    identity: str | None = None
 
     @property
     def has_truth(self) -> bool:
@@ -51,7 +58,7 @@ def category_of(index: int, counts: dict[str, int]) -> str:
 
 
 def _place(scene_rgb: np.ndarray, scene_label: np.ndarray, item: items.Item, rng: np.random.Generator):
-    """Paste the item at a random spot, rotated by up to 6 degrees; returns (rgb, label, face boxes)."""
+    """Paste the item at a random spot, rotated by up to 6 degrees; returns (rgb, label, face boxes, item box)."""
     angle = float(rng.uniform(-6, 6))
     img = Image.fromarray(item.rgb)
     mask = Image.new("L", img.size, 255)
@@ -78,21 +85,33 @@ def _place(scene_rgb: np.ndarray, scene_label: np.ndarray, item: items.Item, rng
         ry = -corners[:, 0] * np.sin(t) + corners[:, 1] * np.cos(t) + rot.height / 2 + y
         boxes.append([float(np.clip(rx.min(), 0, size)), float(np.clip(ry.min(), 0, size)),
                       float(np.clip(rx.max(), 0, size)), float(np.clip(ry.max(), 0, size))])
-    return np.array(out), label, boxes
+    item_box = [float(x), float(y), float(min(size, x + rot.width)), float(min(size, y + rot.height))]
+    return np.array(out), label, boxes, item_box
 
 
-def make_item(category: str, rng: np.random.Generator, index: int) -> items.Item:
-    """The category's item at a size where the paper's photographs show it (a prominent object)."""
+def face_photo(split: str, rng: np.random.Generator, index: int) -> int:
+    """The photograph a face image of ``split`` shows: in test every fifth the astronaut, the next the
+    Hopper portrait, the rest an lfw crop; in train an lfw crop of its own half."""
+    photos = SPLIT_FACES[split]
+    if split == "test" and index % 5 < 2:
+        return photos[index % 5]
+    rest = photos[2:] if split == "test" else photos
+    return rest[int(rng.integers(0, len(rest)))]
+
+
+def make_item(category: str, rng: np.random.Generator, index: int, split: str = "test") -> items.Item:
+    """The category's item at a size where the paper's photographs show it (a prominent object), with the
+    split's own names and faces."""
+    names = items.SPLIT_NAMES[split]
     if category == "debit_card":
-        return items.debit_card(rng, int(rng.integers(190, 250)))
+        return items.debit_card(rng, int(rng.integers(190, 250)), names)
     if category == "passport":
-        return items.passport(rng, int(rng.integers(250, 310)))
+        return items.passport(rng, int(rng.integers(250, 310)), names)
     if category == "private_chat":
         phone = bool(rng.random() < 0.5)
-        return items.chat(rng, int(rng.integers(130, 165)) if phone else int(rng.integers(260, 330)), phone)
+        return items.chat(rng, int(rng.integers(130, 165)) if phone else int(rng.integers(260, 330)), phone, names)
     if category == "face":
-        photo = 0 if index % 5 == 0 else 1 if index % 5 == 1 else 2 + int(rng.integers(0, 100))
-        return items.face(rng, int(rng.integers(110, 170)), photo)
+        return items.face(rng, int(rng.integers(110, 170)), face_photo(split, rng, index))
     raise ValueError(f"unknown privacy category {category!r}; expected one of {CATEGORIES}")
 
 
@@ -124,12 +143,13 @@ class PrivacySynthetic:
         rng = np.random.default_rng(key)
         # The renderer's own seed space: offset so the privacy rooms are not the segmentation set's rooms.
         scene = render_scene(10_000 + 97 * self.seed + SPLIT_SEEDS[self.split], i, self.size)
-        item = make_item(category, rng, i)
+        item = make_item(category, rng, i, self.split)
         if self.size != items_scale_reference():
             item = _rescale(item, self.size / items_scale_reference())
-        rgb, label, boxes = _place(scene.rgb, scene.label, item, rng)
+        rgb, label, boxes, item_box = _place(scene.rgb, scene.label, item, rng)
         return PrivacySample(name=f"{self.split}_{i:04d}_{category}", category=category, rgb=rgb, label=label,
-                             secrets=list(item.secrets), faces=boxes)
+                             secrets=list(item.secrets), faces=boxes, regions=boxes if boxes else [item_box],
+                             identity=f"photo{item.photo}" if item.photo is not None else None)
 
     def __iter__(self):
         return (self[i] for i in range(self.num))

@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -36,11 +36,13 @@ class ReportInputError(ValueError):
 
 @dataclass(frozen=True)
 class Stat:
-    """One metric over the seeds of a record: mean, sample std (None for a single run) and count."""
+    """One metric over the seeds of a record: mean, sample std (None for a single run) and count; ``ci95`` is a
+    95% interval (low, high) where the source gives one (a P-non's Wilson interval over its images)."""
 
     mean: float
     std: float | None
     n: int
+    ci95: tuple[float, float] | None = None
 
     @classmethod
     def of(cls, values: list[float]) -> Stat | None:
@@ -243,7 +245,13 @@ class Record:
         return [r.seed for r in self.runs]
 
     def stat(self, metric: str) -> Stat | None:
-        return Stat.of([r.value(metric) for r in self.runs])
+        stat = Stat.of([r.value(metric) for r in self.runs])
+        if metric == "P_non" and stat is not None and len(self.runs) == 1:   # one evaluation: its Wilson interval
+            privacy = self.runs[0].results.get("privacy")
+            ci = privacy.get("ci95") if isinstance(privacy, dict) else None
+            if isinstance(ci, (list, tuple)) and len(ci) == 2:
+                stat = replace(stat, ci95=(float(ci[0]), float(ci[1])))
+        return stat
 
     def missing_reasons(self, metric: str) -> list[str]:
         return sorted({m for r in self.runs if (m := r.missing_reason(metric))})
@@ -287,9 +295,11 @@ def run_p_non(privacy: list[PrivacyResult]) -> dict[Path, dict]:
             path = Path(model)
             folder = (path if path.is_dir() else path.parent).resolve()
             for evaluator in TABLE8_PREFERENCE:
-                value = (((row.get("p_non") or {}).get(evaluator) or {}).get("all") or {}).get("p_non")
+                whole = ((row.get("p_non") or {}).get(evaluator) or {}).get("all") or {}
+                value = whole.get("p_non")
                 if isinstance(value, (int, float)):
-                    out[folder] = {"P_non": float(value), "evaluator": evaluator, "from": display_path(res.folder),
+                    out[folder] = {"P_non": float(value), "ci95": whole.get("ci95"), "n": whole.get("n"),
+                                   "evaluator": evaluator, "from": display_path(res.folder),
                                    "segmentation": row.get("segmentation")}
                     break
     return out

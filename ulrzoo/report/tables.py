@@ -31,10 +31,12 @@ OURS_ONLY = {"diff": False, "paper": False}   # Column settings of a measurement
 
 @dataclass(frozen=True)
 class Cell:
-    """Ours (None when not run or not computed) beside the paper's value (None when the paper has none)."""
+    """Ours (None when not run or not computed) beside the paper's value (None when the paper has none); ``text``
+    is a cell that holds words, not a number (a test's verdict), shown in place of ``ours``."""
 
     ours: Stat | None
     paper: float | None
+    text: str | None = None
 
     @property
     def diff(self) -> float | None:

@@ -62,6 +62,30 @@ def pixel_l1(sr: Tensor, hr: Tensor) -> Tensor:
     return (sr - hr).abs().mean()
 
 
+def region_l1(sr: Tensor, hr: Tensor, weight: Tensor) -> Tensor:
+    """L1 weighted by ``weight`` (B, 1, H, W) >= 0, normalised by its total: zero weight is no loss at all
+    (the privacy attacker's term on the ground-truth boxes of text and faces). No weight anywhere: 0."""
+    _check_same_shape(sr, hr, "region_l1", ("sr", "hr"))
+    w = weight.to(sr.dtype).expand_as(sr)
+    return (w * (sr - hr).abs()).sum() / w.sum().clamp_min(1e-8)
+
+
+def image_gradients(x: Tensor) -> tuple[Tensor, Tensor]:
+    """Forward differences along x and y, zero-padded at the far edge (same shape as ``x``)."""
+    dx = F.pad(x[..., :, 1:] - x[..., :, :-1], (0, 1, 0, 0))
+    dy = F.pad(x[..., 1:, :] - x[..., :-1, :], (0, 0, 0, 1))
+    return dx, dy
+
+
+def region_edge(sr: Tensor, hr: Tensor, weight: Tensor) -> Tensor:
+    """L1 between the images' gradients (strokes and contours: what text and face identity are made of),
+    weighted as :func:`region_l1`."""
+    _check_same_shape(sr, hr, "region_edge", ("sr", "hr"))
+    (sx, sy), (hx, hy) = image_gradients(sr), image_gradients(hr)
+    w = weight.to(sr.dtype).expand_as(sr)
+    return (w * ((sx - hx).abs() + (sy - hy).abs())).sum() / w.sum().clamp_min(1e-8)
+
+
 def pixel_l2(sr: Tensor, hr: Tensor) -> Tensor:
     """The paper's L_2 (Eq. L2): mean squared error, averaged over H, W, C and the batch."""
     _check_same_shape(sr, hr, "pixel_l2", ("sr", "hr"))

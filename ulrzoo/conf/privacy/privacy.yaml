@@ -5,7 +5,7 @@ defaults:
   - data: privacy_synthetic     # privacy_synthetic | privacy_folder (data/<name>.yaml)
   - _self_
 
-evaluators: [ocr, face]         # on the command line: evaluator=ocr,face,vlm (any subset of the registered ones)
+evaluators: [ocr, face, face_id] # on the command line: evaluator=ocr,face,face_id,vlm (any subset of the registered ones)
 resolutions: [384, 32, 16, 8]   # raw views at these sides (resolutions=384,8)
 show: bicubic                   # how a low-resolution view is shown: bicubic | nearest (upsampled to 384) | as_is
 ckpt: []                        # models whose SR output is scored (repeatable: ckpt=A ckpt=B)

@@ -1,6 +1,7 @@
 # @package _global_
-# The quick scale: an HR size larger than a quick run's 64 (text must survive at the output size).
-hr: 128         # the attacker's HR (output) side
-sr_in: 32       # the SR network's input side
-steps: 400
-num: 400        # train images
+# The quick scale: the pixel-shuffle generator, straight to the paper's 384 (text must survive at the output size).
+arch: shuffle   # conf/sr/shuffle.yaml (runs on the LR frame: sr_in is lr_size)
+hr: 384         # the attacker's HR (output) side
+sr_in: 16       # unused by arch=shuffle (set to lr_size)
+steps: 300
+num: 300        # train images
