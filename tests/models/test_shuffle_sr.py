@@ -45,3 +45,14 @@ def test_it_learns_and_rejects_a_wrong_batch():
     assert float(loss) < first * 0.9
     with pytest.raises(ValueError, match=r"expected a \(B, 3, h, w\) image batch"):
         net(torch.rand(3, 4, 4))
+
+
+def test_a_run_config_with_sr_shuffle_checks_its_factor():
+    from ulrzoo.config.compose import compose
+    from ulrzoo.config.validation import validate
+    from ulrzoo.core.errors import ConfigError
+
+    base = ["+pipeline=ours", "+seg=deeplab", "sr=shuffle", "weights.allow_random=true"]
+    validate(compose([*base, "scale.hr=96"]))   # 96 / 16 = 6 = 3 x 2: a generator can be built
+    with pytest.raises(ConfigError, match="= 5 must be a product of 2s and 3s for sr=shuffle"):
+        validate(compose([*base, "scale.hr=80"]))

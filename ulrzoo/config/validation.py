@@ -335,6 +335,13 @@ def check_choices(cfg: DictConfig) -> None:
         raise ConfigError("\n".join(lines))
 
 
+def _products_of_2_and_3(n: int) -> bool:
+    for f in (2, 3):
+        while n > 1 and n % f == 0:
+            n //= f
+    return n == 1
+
+
 def check_weights(cfg: DictConfig, plan: Plan | None = None, parts: tuple[str, ...] | None = None) -> list[WeightNeed]:
     """Check that every pretrained file the run needs is here, before anything trains.
 
@@ -423,7 +430,10 @@ def validate(cfg: DictConfig, overrides=()) -> Plan:
         if hr % plan.sr_in:
             raise ConfigError(f"{hr} is not a multiple of {plan.sr_in} (scale.hr must be a multiple of scale.sr_in)")
         factor = hr // plan.sr_in
-        if factor & (factor - 1):
+        if cfg.sr.get("name") == "shuffle":   # x2 and x3 pixel-shuffle stages (the quick privacy attacker's)
+            if not _products_of_2_and_3(factor):
+                raise ConfigError(f"scale.hr/degrade.lr_size = {factor} must be a product of 2s and 3s for sr=shuffle")
+        elif factor & (factor - 1):
             raise ConfigError(f"scale.hr/scale.sr_in = {factor} must be a power of two for the RRDB generator")
     check_init_files(cfg, plan)
     check_weights(cfg, plan)  # last: only a config that can run needs its files
