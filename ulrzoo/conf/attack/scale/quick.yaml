@@ -3,5 +3,5 @@
 arch: shuffle   # conf/sr/shuffle.yaml (runs on the LR frame: sr_in is lr_size)
 hr: 384         # the attacker's HR (output) side
 sr_in: 16       # unused by arch=shuffle (set to lr_size)
-steps: 300
+steps: 600
 num: 300        # train images
