@@ -23,7 +23,7 @@ from ulrzoo.config.identity import override_key
 from ulrzoo.config.plan import PIPELINES, STAGES, Plan
 from ulrzoo.core.errors import ConfigError, unseen_keys
 from ulrzoo.data.classes import CLASS_NAMES
-from ulrzoo.models.native_size import check_native_config, is_native_sr
+from ulrzoo.models.native_size import check_native_config, is_native_sr, prime_steps
 from ulrzoo.weights.lookup import WeightNeed, missing_lines, needed_weights, weight_settings
 
 __all__ = ["CONF_DIR", "ConfigError", "PIPELINES", "STAGES", "VALUE_RULES", "check_choices", "check_overrides",
@@ -335,13 +335,6 @@ def check_choices(cfg: DictConfig) -> None:
         raise ConfigError("\n".join(lines))
 
 
-def _products_of_2_and_3(n: int) -> bool:
-    for f in (2, 3):
-        while n > 1 and n % f == 0:
-            n //= f
-    return n == 1
-
-
 def check_weights(cfg: DictConfig, plan: Plan | None = None, parts: tuple[str, ...] | None = None) -> list[WeightNeed]:
     """Check that every pretrained file the run needs is here, before anything trains.
 
@@ -431,8 +424,10 @@ def validate(cfg: DictConfig, overrides=()) -> Plan:
             raise ConfigError(f"{hr} is not a multiple of {plan.sr_in} (scale.hr must be a multiple of scale.sr_in)")
         factor = hr // plan.sr_in
         if cfg.sr.get("name") == "shuffle":   # x2 and x3 pixel-shuffle stages (the quick privacy attacker's)
-            if not _products_of_2_and_3(factor):
-                raise ConfigError(f"scale.hr/degrade.lr_size = {factor} must be a product of 2s and 3s for sr=shuffle")
+            try:
+                prime_steps(factor)
+            except ValueError:
+                raise ConfigError(f"scale.hr/degrade.lr_size = {factor} must be a product of 2s and 3s for sr=shuffle") from None
         elif factor & (factor - 1):
             raise ConfigError(f"scale.hr/scale.sr_in = {factor} must be a power of two for the RRDB generator")
     check_init_files(cfg, plan)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from ulrzoo.core.errors import ConfigError
 
-__all__ = ["NATIVE_SR", "check_native_config", "check_native_sr_out", "is_native_sr"]
+__all__ = ["NATIVE_SR", "check_native_config", "check_native_sr_out", "is_native_sr", "prime_steps"]
 
 NATIVE_SR = "rrdb_native"   # conf/sr/rrdb_native.yaml's `name`
 
@@ -38,3 +38,18 @@ def check_native_sr_out(lr_size: int, native_sr_out: int | None, hr: int) -> Non
             f"scale.native_sr_out={out} with degrade.lr_size={lr_size} and scale.hr={hr}: the native generator "
             f"(sr=rrdb_native) upsamples the {lr_size}x{lr_size} frame by a power of two, to at most scale.hr; "
             f"set scale.native_sr_out to one of {', '.join(map(str, allowed)) or 'none (lr_size >= hr)'}")
+
+
+def prime_steps(scale: int) -> list[int]:
+    """``scale`` as upsampling steps of 3 (first: the cheap low-resolution end) then 2, the stages of the
+    pixel-shuffle generator (``sr=shuffle``); ValueError otherwise. Here, torch-free, for the config checks too."""
+    if isinstance(scale, bool) or not isinstance(scale, int) or scale < 1:
+        raise ValueError(f"ShuffleSR: scale must be an integer >= 1, got {scale!r}")
+    steps, rest = [], scale
+    for factor in (3, 2):
+        while rest % factor == 0:
+            steps.append(factor)
+            rest //= factor
+    if rest != 1:
+        raise ValueError(f"ShuffleSR: scale must be a product of 2s and 3s (e.g. 12, 24, 48), got {scale}")
+    return steps

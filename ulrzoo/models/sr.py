@@ -15,7 +15,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["RRDBNet", "BicubicUpsampler", "ShuffleSR"]
+from ulrzoo.models.native_size import prime_steps
+
+__all__ = ["RRDBNet", "BicubicUpsampler", "ShuffleSR", "prime_steps"]
 
 _LEAKY_SLOPE = 0.2
 
@@ -164,20 +166,6 @@ class BicubicUpsampler(nn.Module):
 
     def extra_repr(self) -> str:
         return f"out_size={self.out_size}"
-
-
-def prime_steps(scale: int) -> list[int]:
-    """``scale`` as upsampling steps of 3 (first: the cheap low-resolution end) then 2; ValueError otherwise."""
-    if isinstance(scale, bool) or not isinstance(scale, int) or scale < 1:
-        raise ValueError(f"ShuffleSR: scale must be an integer >= 1, got {scale!r}")
-    steps, rest = [], scale
-    for factor in (3, 2):
-        while rest % factor == 0:
-            steps.append(factor)
-            rest //= factor
-    if rest != 1:
-        raise ValueError(f"ShuffleSR: scale must be a product of 2s and 3s (e.g. 12, 24, 48), got {scale}")
-    return steps
 
 
 class _ResBlock(nn.Module):

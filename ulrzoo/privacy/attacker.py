@@ -67,8 +67,9 @@ def parse(argv: list[str]) -> dict:
                               "(the RRDB generator upsamples by 2 per step)")
     else:                        # runs on the LR frame itself: hr / lr_size must be a product of 2s and 3s
         args["sr_in"] = args["lr_size"]
+        factor, rest = divmod(args["hr"], args["lr_size"])
         try:
-            prime_steps(args["hr"] // args["lr_size"] if args["hr"] % args["lr_size"] == 0 else 5)
+            prime_steps(factor if not rest else 5)   # not a whole factor: refused like any other
         except ValueError:
             raise ConfigError(f"hr={args['hr']} lr_size={args['lr_size']}: arch=shuffle needs hr = lr_size x "
                               "a product of 2s and 3s (e.g. 384 from 8, 16 or 32)") from None
