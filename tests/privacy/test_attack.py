@@ -25,6 +25,7 @@ def test_attack_outputs_384_trains_and_writes_a_loadable_checkpoint(tmp_path, ca
     assert sr.shape == (1, 3, 384, 384)   # the paper's output size, from the 8x8 frame itself
     res = json.loads((out / "results.json").read_text())["attack"]
     assert res["steps"] == 2 and res["arch"] == "shuffle" and res["crop"] == 144 and res["sr_in"] == 8
+    assert res["face_share"] == 0.5 and res["face_weight"] == 2.0
     assert res["loss_weights"] == {"l1": 0.2, "region": 1.0, "edge": 1.0, "percep": 0.0}
     assert set(res["history"][0]) == {"step", "loss", "l1", "region", "edge"}   # no perceptual term: no VGG here
 
@@ -76,6 +77,9 @@ def test_bad_usage():
     (["arch=rrdb", "hr=100", "sr_in=32"], "hr=100 sr_in=32: hr must be sr_in times a power of two"),
     (["hr=100"], "hr=100 lr_size=16: arch=shuffle needs hr = lr_size x a product of 2s and 3s"),
     (["arch=unet"], "arch=unet: expected one of shuffle, rrdb"),
+    (["face_share=1.5"], "face_share=1.5: expected a share between 0 and 1"),
+    (["near_region=-0.1"], "near_region=-0.1: expected a share between 0 and 1"),
+    (["face_weight=-1"], "face_weight=-1: expected a number >= 0"),
 ])
 def test_bad_settings_are_one_line_exit_2_before_anything_runs(tmp_path, capsys, args, says):
     out = tmp_path / "att"

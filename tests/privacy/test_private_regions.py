@@ -2,11 +2,12 @@
 
 import numpy as np
 import pytest
+import torch
 from skimage.metrics import peak_signal_noise_ratio, structural_similarity
 
 from ulrzoo.metrics.stats import mcnemar_exact
 from ulrzoo.privacy import evaluate, items
-from ulrzoo.privacy.attacker import region_weights
+from ulrzoo.privacy.attacker import FACE, TEXT, draw_images, loss_weights, region_weights
 from ulrzoo.privacy.synthetic import PrivacySample, PrivacySynthetic
 
 
@@ -43,6 +44,27 @@ def test_region_weights_cover_exactly_the_boxes_at_any_size():
     assert m.sum() == 20 * 20 and m[20:40, 10:30].all()
     half = region_weights([[10, 20, 30, 40]], 384, (192, 192))
     assert half.sum() == 10 * 10 and half[10:20, 5:15].all()
+
+
+def test_loss_weights_weigh_a_face_box_against_a_text_box_and_nothing_outside():
+    masks = torch.from_numpy(np.stack([region_weights([[0, 0, 2, 2]], 4, (4, 4), TEXT),
+                                       region_weights([[2, 2, 4, 4]], 4, (4, 4), FACE)]))[:, None]
+    w = loss_weights(masks, face_weight=3.0)
+    expected = torch.zeros(2, 1, 4, 4)
+    expected[0, 0, :2, :2], expected[1, 0, 2:, 2:] = 1.0, 3.0
+    assert torch.equal(w, expected)
+
+
+def test_a_face_share_of_each_batch_comes_from_the_face_images():
+    is_face = torch.tensor([False, True, False, False, True, False])
+    gen = torch.Generator().manual_seed(0)
+    for _ in range(20):
+        idx = draw_images(is_face, 8, 0.5, gen)
+        assert idx.shape == (8,) and is_face[idx[:4]].all()   # the first half: faces only
+    seen = torch.cat([draw_images(is_face, 8, 0.0, gen) for _ in range(50)])
+    assert set(seen.tolist()) == set(range(6))                # no share: a uniform draw over every image
+    assert is_face[draw_images(is_face, 4, 1.0, gen)].all()
+    assert draw_images(torch.zeros(3, dtype=torch.bool), 4, 1.0, gen).max() < 3   # no face image: uniform
 
 
 def _sample(rgb, regions, category="debit_card"):

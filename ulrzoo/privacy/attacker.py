@@ -53,7 +53,12 @@ def parse(argv: list[str]) -> dict:
         if isinstance(value, bool) or not whole or int(value) < low:
             raise ConfigError(f"{key}={value}: expected an integer >= {low}")
         args[key] = int(value)
-    for key, low_open in (("lr", True), ("l1", False), ("region", False), ("edge", False), ("percep", False)):
+    for key in ("near_region", "face_share"):
+        value = args[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 1:
+            raise ConfigError(f"{key}={value}: expected a share between 0 and 1")
+    for key, low_open in (("lr", True), ("l1", False), ("region", False), ("edge", False), ("percep", False),
+                          ("face_weight", False)):
         value = args[key]
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
                 or value < 0 or (low_open and value == 0):
@@ -93,18 +98,38 @@ def attack_overrides(args: dict) -> list[str]:
             f"seed={args['seed']}"]
 
 
-def region_weights(regions, size: int, shape: tuple[int, int]) -> np.ndarray:
-    """(H, W) uint8: 1 inside the private regions (boxes in ``size``-pixel coordinates, mapped to ``shape``)."""
+def region_weights(regions, size: int, shape: tuple[int, int], value: int = 1) -> np.ndarray:
+    """(H, W) uint8: ``value`` inside the private regions (boxes in ``size``-pixel coordinates, mapped to
+    ``shape``), 0 elsewhere."""
     mask = np.zeros(shape, dtype=np.uint8)
     sy, sx = shape[0] / size, shape[1] / size
     for x0, y0, x1, y1 in regions or []:
-        mask[max(0, int(y0 * sy)):int(np.ceil(y1 * sy)), max(0, int(x0 * sx)):int(np.ceil(x1 * sx))] = 1
+        mask[max(0, int(y0 * sy)):int(np.ceil(y1 * sy)), max(0, int(x0 * sx)):int(np.ceil(x1 * sx))] = value
     return mask
 
 
+TEXT, FACE = 1, 2   # the codes of training_pairs' region masks: a text item's box, a face box
+
+
+def loss_weights(masks: torch.Tensor, face_weight: float) -> torch.Tensor:
+    """Float weights of coded region masks: 1 in a text box, ``face_weight`` in a face box, 0 elsewhere."""
+    return (masks == TEXT).float() + face_weight * (masks == FACE).float()
+
+
+def draw_images(is_face: torch.Tensor, batch: int, face_share: float, gen: torch.Generator) -> torch.Tensor:
+    """``batch`` image indices: a ``face_share`` of them drawn among the face images (faces are a third of the
+    set, and a small share of its private pixels, so a uniform draw trains mostly on text), the rest uniformly."""
+    faces = torch.nonzero(is_face, as_tuple=True)[0]
+    n_face = int(round(face_share * batch)) if len(faces) else 0
+    idx = torch.randint(0, len(is_face), (batch,), generator=gen)
+    if n_face:
+        idx[:n_face] = faces[torch.randint(0, len(faces), (n_face,), generator=gen)]
+    return idx
+
+
 def training_pairs(cfg, num: int, size: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """(LR uint8 (N, 3, l, l), HR uint8 (N, 3, H, H), private-region mask uint8 (N, 1, H, H)) of the train
-    split, through the run's own input chain."""
+    """(LR uint8 (N, 3, l, l), HR uint8 (N, 3, H, H), private-region mask uint8 (N, 1, H, H): TEXT in a text
+    item's box, FACE in a face box) of the train split, through the run's own input chain."""
     degradation = instantiate_part(cfg["degrade"])
     hr_size, lr_size = int(cfg["scale"]["hr"]), int(cfg["degrade"]["lr_size"])
     lrs, hrs, masks = [], [], []
@@ -114,7 +139,9 @@ def training_pairs(cfg, num: int, size: int) -> tuple[torch.Tensor, torch.Tensor
             np.array(Image.fromarray(sample.rgb).resize((hr_size, hr_size), Image.BICUBIC))  # the target
         lrs.append(torch.from_numpy(lr).permute(2, 0, 1))
         hrs.append(torch.from_numpy(np.ascontiguousarray(hr)).permute(2, 0, 1))
-        masks.append(torch.from_numpy(region_weights(sample.regions, sample.rgb.shape[0], (hr_size, hr_size)))[None])
+        code = FACE if sample.identity is not None else TEXT
+        masks.append(torch.from_numpy(region_weights(sample.regions, sample.rgb.shape[0], (hr_size, hr_size),
+                                                     code))[None])
     return torch.stack(lrs), torch.stack(hrs), torch.stack(masks)
 
 
@@ -172,14 +199,16 @@ def train(args: dict) -> Path:
     factor = int(args["hr"]) // sr_in
     crop = max(factor, min(int(args["crop"]), int(args["hr"])) // factor * factor)
     weights = {k: float(args[k]) for k in ("l1", "region", "edge", "percep")}
+    is_face = masks.flatten(1).amax(1) == FACE
+    face_weight, face_share = float(args["face_weight"]), float(args["face_share"])
     for step in range(steps):
-        idx = torch.randint(0, len(lr_u8), (batch,), generator=gen)
+        idx = draw_images(is_face, batch, face_share, gen)
         corners = crop_corners(masks, idx, crop, factor, gen, float(args["near_region"]))
         x = torch.stack([x_up[i, :, t // factor:(t + crop) // factor, le // factor:(le + crop) // factor]
                          for i, (t, le) in zip(idx.tolist(), corners)]).to(device)
         hr = torch.stack([hr_u8[i, :, t:t + crop, le:le + crop] for i, (t, le) in zip(idx.tolist(), corners)])
         w = torch.stack([masks[i, :, t:t + crop, le:le + crop] for i, (t, le) in zip(idx.tolist(), corners)])
-        hr, w = hr.float().div(255).to(device), w.to(device)
+        hr, w = hr.float().div(255).to(device), loss_weights(w, face_weight).to(device)
         out = sr(x)
         terms = {}
         if weights["l1"]:
@@ -207,7 +236,8 @@ def train(args: dict) -> Path:
     atomic_torch_save(out_dir_ / "weights.pt", run_weights_file({"sr": state}, cfg, overrides))
     results = {"attack": {"lr_size": int(args["lr_size"]), "scale": args["scale"], "arch": args["arch"],
                           "hr": int(args["hr"]), "sr_in": int(sr_in), "steps": steps, "batch": batch, "crop": crop,
-                          "near_region": float(args["near_region"]), "train_images": int(args["num"]),
+                          "near_region": float(args["near_region"]), "face_weight": face_weight,
+                          "face_share": face_share, "train_images": int(args["num"]),
                           "train_split": "train (faces, names, scenes disjoint from the test split)",
                           "loss_weights": weights, "history": history,
                           "seconds": {"total": seconds, "data": prep_s}, "threads": torch.get_num_threads(),
