@@ -37,6 +37,7 @@ MOVED: dict[str, tuple[str, str | None]] = {
     "ulrzoo.export": ("ulrzoo.deploy.export", "export"),
     "ulrzoo.bench": ("ulrzoo.cli.bench", "bench"),
     "ulrzoo.nav.evaluate": ("ulrzoo.nav.protocol", "nav evaluate"),
+    "ulrzoo.privacy.attack": ("ulrzoo.privacy.attacker", "attack"),
 }
 # packages whose `python -m` entry stays (a __main__.py that runs the subcommand): ulrzoo.weights, ulrzoo.zoo,
 # ulrzoo.report, ulrzoo.privacy, ulrzoo.nav; ulrzoo.data.preparation and ulrzoo.privacy.attacker run theirs too.

@@ -61,12 +61,14 @@ def test_inference_exports_its_public_api():
     assert inference.ULRModel is ULRModel and inference.load_checkpoint is load_checkpoint
 
 
-def test_an_old_python_m_form_runs_the_subcommand_with_a_warning():
-    proc = subprocess.run([sys.executable, "-m", "ulrzoo.predict", "--help"], cwd=REPO, capture_output=True,
+@pytest.mark.parametrize("old, command, says", [("ulrzoo.predict", "predict", ("ckpt", "input")),
+                                                 ("ulrzoo.privacy.attack", "attack", ("lr_size", "face_share"))])
+def test_an_old_python_m_form_runs_the_subcommand_with_a_warning(old, command, says):
+    proc = subprocess.run([sys.executable, "-m", old, "--help"], cwd=REPO, capture_output=True,
                           text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
-    assert "python -m ulrzoo.predict is deprecated; use: ulrzoo predict" in proc.stderr
-    assert "ckpt" in proc.stdout and "input" in proc.stdout
+    assert f"python -m {old} is deprecated; use: ulrzoo {command}" in proc.stderr
+    assert all(word in proc.stdout for word in says)
 
 
 def test_a_library_module_that_moved_has_no_command():
