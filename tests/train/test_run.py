@@ -84,9 +84,10 @@ def test_corrupt_last_checkpoint_is_reported_not_overwritten(tmp_path, tiny_cfg)
     assert (run_dir / "checkpoints" / "last.ckpt").read_bytes() == b"not a checkpoint"
 
 
-def _cli(args: list[str], log: Path, **kw) -> subprocess.Popen:
-    """The CLI in a subprocess, its output to a file (a full pipe would block it)."""
-    env = {**os.environ, "WANDB_MODE": "disabled"}
+def _cli(args: list[str], log: Path, unset: tuple[str, ...] = (), **kw) -> subprocess.Popen:
+    """The CLI in a subprocess, its output to a file (a full pipe would block it), without the ``unset``
+    environment variables."""
+    env = {k: v for k, v in os.environ.items() if k not in unset} | {"WANDB_MODE": "disabled"}
     return subprocess.Popen([sys.executable, "-m", "ulrzoo", *args], env=env, stdout=open(log, "w"),
                             stderr=subprocess.STDOUT, text=True, **kw)
 
@@ -155,14 +156,17 @@ def test_ddp_on_two_cpu_processes(tmp_path, tiny):
 
 @pytest.mark.slow
 def test_main_command_at_the_default_quick_scale(tmp_path):
-    """The README's main command as a newcomer runs it (about 5.5 minutes on 2 cores): `pytest -m slow`. Under
+    """The README's main command as a newcomer runs it (13 minutes on a 2-core EPYC, 2026-12-21): `pytest -m slow`. Under
     the quick recipe it learns the big furniture too: over seeds 0-2 (2026-12-18) each of bed, chair, sofa and
     table scored .10 or more (the lowest: table .100 at seed 1; at seed 0, the default, .137 or more); the recipe
     before it had each <= .002. Another CPU's rounding moves the training like another seed does, so the bars
     sit below those minima."""
+    # As a newcomer runs it: on every core, not under the one thread per xdist worker of tests/conftest.py (with
+    # one thread it took 15 minutes on a slow CI-like machine, alone at the end of the slow suite). The timeout
+    # only guards against a hang; speed is the benchmarks' business.
     proc = _cli(["+pipeline=fjl", "+seg=sam", f"paths.cache_dir={tmp_path}/cache", f"paths.output_dir={tmp_path}/out"],
-                tmp_path / "log.txt")
-    proc.wait(timeout=900)
+                tmp_path / "log.txt", unset=("OMP_NUM_THREADS",))
+    proc.wait(timeout=2400)
     out = (tmp_path / "log.txt").read_text()
     assert proc.returncode == 0, out[-3000:]
     results = json.loads(Path(out.strip().splitlines()[-1].removeprefix("results: ")).read_text())
