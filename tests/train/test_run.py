@@ -162,8 +162,8 @@ def test_main_command_at_the_default_quick_scale(tmp_path):
     before it had each <= .002. Another CPU's rounding moves the training like another seed does, so the bars
     sit below those minima."""
     # As a newcomer runs it: on every core, not under the one thread per xdist worker of tests/conftest.py (with
-    # one thread it took 15 minutes on a slow CI-like machine, alone at the end of the slow suite). The timeout
-    # only guards against a hang; speed is the benchmarks' business.
+    # one thread it needed about 920 s on a 2-core EPYC, past the old 900 s limit, alone at the end of the slow
+    # suite). The timeout only guards against a hang; speed is the benchmarks' business.
     proc = _cli(["+pipeline=fjl", "+seg=sam", f"paths.cache_dir={tmp_path}/cache", f"paths.output_dir={tmp_path}/out"],
                 tmp_path / "log.txt", unset=("OMP_NUM_THREADS",))
     proc.wait(timeout=2400)

@@ -3,5 +3,5 @@
 arch: shuffle   # conf/sr/shuffle.yaml (runs on the LR frame: sr_in is lr_size)
 hr: 384         # the attacker's HR (output) side
 sr_in: 16       # unused by arch=shuffle (set to lr_size)
-steps: 1500     # about 11 minutes on 2 quiet cores at lr_size=32 (the bar: 20)
+steps: 1500     # lr_size=32: 911 s on one thread beside another training (2026-12-21; the bar: 20 min)
 num: 300        # train images
