@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import pytest
 
+from ulrzoo.core.errors import ConfigError
 from ulrzoo.nav.config import load_nav_config
 from ulrzoo.nav.episode import run_episode
+from ulrzoo.nav.robot import Frame
 from ulrzoo.nav.segmenter import ModelSegmenter
 from ulrzoo.train.run import execute
 
@@ -43,3 +45,18 @@ def test_the_hr_segmenter_stage_sees_full_resolution_frames(trained):
     cfg = load_nav_config(["algorithm.max_steps=12", "world.rooms=[1,1]", "protocol.world_seed=2"])
     r = run_episode(seg, cfg, "sofa", "room", 0).record
     assert not r["privacy"] and r["frames_segmented"] >= 10
+
+
+def test_the_onnx_backend_gives_the_eager_labels_on_recorded_frames(trained, tmp_path, monkeypatch):
+    monkeypatch.setenv("ULRZOO_CACHE", str(tmp_path / "cache"))   # the export is made here, not in the user's cache
+    eager = ModelSegmenter(trained / "run")
+    cfg = load_nav_config(["algorithm.max_steps=30", "world.rooms=[1,1]", "protocol.world_seed=2"])
+    ep = run_episode(eager, cfg, "chair", "room", 0)
+    onnx = ModelSegmenter(trained / "run", backend="onnx")
+    assert onnx.backend == "onnx fp32" and eager.backend == "eager"
+    same = [float((onnx(Frame(lr=lk.lr), None).pred == lk.pred).mean()) for lk in ep.outcome.looks]
+    assert len(same) >= 10 and min(same) >= 0.995 and sum(same) / len(same) >= 0.999
+    r = run_episode(onnx, cfg, "chair", "room", 0).record
+    assert r["seconds"]["backend"] == "onnx fp32" and r["seconds"]["model"] > 0
+    with pytest.raises(ConfigError, match="segments the HR frame"):
+        ModelSegmenter(next(p for p in sorted((trained / "cache").glob("hr_seg-*")) if p.is_dir()), backend="onnx")

@@ -22,7 +22,7 @@ TINY = ["world.rooms=[1,1]", "world.extra_furniture=[1,2]", "protocol.world_seed
 def test_the_settings_are_the_nav_group_of_the_package_tree_composed_with_hydra():
     assert NAV_CONFIG == CONF_DIR / "nav" / "default.yaml"
     cfg = load_nav_config()
-    assert list(cfg) == ["engine", "algorithm", "robot", "world", "render", "protocol", "paths"]
+    assert list(cfg) == ["engine", "algorithm", "robot", "world", "noise", "model", "render", "protocol", "paths"]
     assert cfg.engine._target_ == "ulrzoo.nav.mujoco_engine.MujocoEngine" and OmegaConf.is_struct(cfg)
     # the documented command lines (docs/NAV.md), in Hydra's grammar
     cfg = load_nav_config(["algorithm.max_steps=300", "protocol.repeats=1", "render.size=32", "robot.radius=0.25",
@@ -81,7 +81,7 @@ def test_nav_evaluate_runs_the_protocol_and_logs_each_trial(tmp_path, capsys, ca
     out = capsys.readouterr().out.splitlines()
     assert out[0].startswith("oracle: success 1.000") and out[-1] == f"results: {tmp_path / 'oracle' / 'results.json'}"
     [trial] = [r for r in caplog.records if r.name == "ulrzoo.nav.protocol"]
-    assert trial.levelno == logging.INFO and trial.getMessage().startswith("oracle: table from room (repeat 0): success")
+    assert trial.levelno == logging.INFO and trial.getMessage().startswith("oracle: table from room (house 0, repeat 0): success")
     results = json.loads((tmp_path / "oracle" / "results.json").read_text())
     assert results["nav"]["engine"] == {"_target_": "ulrzoo.nav.mujoco_engine.MujocoEngine"}
     assert results["summary"]["trials"] == 1

@@ -56,7 +56,7 @@ def two_runs(tmp_path, monkeypatch):
         (run / "weights.pt").write_bytes(f"model of seed {seed}".encode())
         runs.append(run)
 
-    def load(ckpt, device="cpu", oracle_size=64):
+    def load(ckpt, device="cpu", oracle_size=64, backend="eager", precision="fp32"):
         if ckpt == "oracle":
             return OracleSegmenter(size=oracle_size)
         path = Path(ckpt)

@@ -67,3 +67,22 @@ def test_table9_says_how_many_trials_ran_and_of_which_protocol(tmp_path):
     (tmp_path / "ours" / "results.json").write_text(json.dumps(full))
     [table] = nav_tables([tmp_path / "ours"])
     assert "success rate over 40 trials (4 targets x 2 starts x 5 repeats). Paper:" in table.caption
+
+
+def test_table9_tests_the_papers_pairs_on_the_same_trials(tmp_path):
+    """McNemar's exact test, Ours vs each baseline, on the trials both ran (an independent count here)."""
+    keys = [(h, t, "room", r) for h in (0, 1) for t in ("sofa", "chair") for r in range(5)]   # 20 trials
+    ours = [True] * 16 + [False] * 4
+    fjl = [True] * 6 + [False] * 14
+    for name, wins in (("ours", ours), ("fjl-deep", fjl)):
+        raw = results(name, sum(wins) / 20, name)
+        raw["trials"] = [{"house": h, "target": t, "start": s, "seed": r, "success": w} for (h, t, s, r), w in zip(keys, wins)]
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "results.json").write_text(json.dumps(raw))
+    [table] = nav_tables([tmp_path])
+    [note] = [n for n in table.notes if n.startswith("paired tests")]
+    from scipy.stats import binomtest
+    p = binomtest(0, 10, 0.5).pvalue      # 10 trials won by Ours only, none by FJL only
+    assert f"Ours vs FJL-Deep: 10 vs 0 trials won by one only, of 20 shared, McNemar exact p = {p:.3g}" in note
+    assert "Ours succeeds more often" in note and "MMT-Seg-DF" not in note   # no evaluation, no test
+    assert {c.key for c in table.columns} >= {"soft_spl", "success_1m", "final_distance_m", "mean_collisions"}

@@ -132,9 +132,12 @@ def test_an_episode_runs_on_the_toy_engine_through_the_protocol():
     before = len(RayCastEngine.built)
     ep = run_episode(OracleSegmenter(32), cfg, "chair", "room", 0)
     r = ep.record
-    [engine] = RayCastEngine.built[before:]           # the episode's engine, and only one
-    # every frame the oracle saw, and the success viewpoints of SPL, came from the toy
+    built = RayCastEngine.built[before:]   # the feasibility check's (one per redraw or rehang) and the episode's
+    engine = built[-1]
+    assert built and all(isinstance(e, RayCastEngine) for e in built)
+    # every frame the oracle saw came from the toy (and the success viewpoints, from the feasibility check's)
     assert engine.renders >= r["frames_segmented"] >= 10 and r["steps"] <= 120
+    assert sum(e.renders for e in built[:-1]) > 0 and r["success_viewpoints"] > 0
     last = ep.outcome.looks[-1].truth
     assert r["final_target_fraction"]["truth"] == pytest.approx((last == CLASS_INDEX["chair"]).mean())
     assert r["success"] == (r["final_target_fraction"]["truth"] >= 0.4)

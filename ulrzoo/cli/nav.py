@@ -27,7 +27,8 @@ ARGS = KeyValueArgs(
     required={"ckpt": "a run folder, weights.pt or inference checkpoint; or `oracle` (ground-truth labels)",
               "target": "sofa | chair | table | painting (any of the paper's classes but background)"},
     optional={"start": ("corridor", "corridor | room | X,Y,YAW"),
-              "seed": ("0", "the repeat, an integer >= 0: layout and start"),
+              "seed": ("0", "the repeat, an integer >= 0: it draws the actuation noise"),
+              "house": ("0", "the house, an integer >= 0: plan seed protocol.world_seed + house"),
               "out": (None, "output folder (default <paths.output_dir>/nav/<name>-<sha8>/<target>-<start>-seed<seed>)"),
               "device": ("cpu", "cpu | cuda | auto")},
     overrides=True, extra="`ulrzoo nav evaluate --help`: the 40-trial protocol. Other key=value arguments are the "
@@ -53,14 +54,15 @@ def main(argv: list[str] | None = None) -> int:
                     runtime=(CheckpointFormatError, CorruptFileError))
 
 
-def parse_seed(text: str) -> int:
-    """``seed=`` as the repeat number, or one ConfigError naming it."""
+def parse_seed(text: str, key: str = "seed") -> int:
+    """``seed=`` (the repeat number) or ``house=`` as an integer >= 0, or one ConfigError naming it."""
     try:
         seed = int(text)
     except ValueError:
         seed = -1
     if seed < 0:
-        raise ConfigError(f"nav: seed={text}: must be an integer >= 0 (the repeat: it picks the layout and the start)")
+        what = "the repeat: it draws the actuation noise" if key == "seed" else "the house: plan seed world_seed + house"
+        raise ConfigError(f"nav: {key}={text}: must be an integer >= 0 ({what})")
     return seed
 
 
@@ -71,23 +73,25 @@ def _episode(argv: list[str]) -> int:
 
     own, overrides = ARGS.split(argv)
     seed = parse_seed(own["seed"])
+    house = parse_seed(own["house"], "house")
     cfg = load_nav_config(overrides)
     if own["out"]:
         check_out(Path(own["out"]))   # before the model loads
-    segmenter = load_segmenter(own["ckpt"], own["device"], int(cfg.render.oracle_size))
+    segmenter = load_segmenter(own["ckpt"], own["device"], int(cfg.render.oracle_size), str(cfg.model.backend),
+                               str(cfg.model.precision))
     name = "oracle" if own["ckpt"] == "oracle" else model_name(own["ckpt"], segmenter.loaded)
     out = Path(own["out"] or Path(cfg.paths.output_dir) / "nav" / model_folder(name, segmenter)
-               / f"{own['target']}-{own['start']}-seed{seed}")
+               / ((f"house{house}-" if house else "") + f"{own['target']}-{own['start']}-seed{seed}"))
     check_out(out)
     made = out / "episode.json"
     if made.is_file():   # never overwrite another episode without a word
-        old, why = read_episode(made, episode_key(cfg, segmenter, own["target"], own["start"], seed))
+        old, why = read_episode(made, episode_key(cfg, segmenter, own["target"], own["start"], seed, house))
         if old is None:
             log.warning("nav: %s holds another episode, which this one replaces: %s", made,
                         why.removeprefix("it is another episode: "))
         else:
             log.info("nav: running the episode in %s again (the same model, settings and trial)", made)
-    episode = run_episode(segmenter, cfg, own["target"], own["start"], seed)
+    episode = run_episode(segmenter, cfg, own["target"], own["start"], seed, house=house)
     path = write_episode(episode, out)
     r = episode.record
     print(f"{r['target']} from {r['start']} (seed {r['seed']}): {'success' if r['success'] else 'failure'} "

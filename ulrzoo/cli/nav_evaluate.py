@@ -58,7 +58,8 @@ def _evaluate(argv: list[str]) -> int:
     cfg = load_nav_config(overrides)
     out = check_out(Path(own["out"] or Path(cfg.paths.output_dir) / "nav" / "eval"))
     # every model is loaded before the first trial: a bad second ckpt= is named now, not after 40 episodes
-    segmenters = [load_segmenter(c, own["device"], int(cfg.render.oracle_size)) for c in ckpts]
+    segmenters = [load_segmenter(c, own["device"], int(cfg.render.oracle_size), str(cfg.model.backend),
+                                 str(cfg.model.precision)) for c in ckpts]
     paths = [evaluate_model(c, cfg, out, own["device"], segmenter=s) for c, s in zip(ckpts, segmenters, strict=True)]
     for p in paths:
         s = json.loads(p.read_text())["summary"]

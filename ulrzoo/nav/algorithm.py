@@ -23,6 +23,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ulrzoo.core.errors import ConfigError
+from ulrzoo.nav.engine import Camera, Pose
+from ulrzoo.nav.exploration import ExplorationMap, Opening
 
 
 # ------------------------------------------------------------------------------------ image procedures
@@ -156,7 +158,25 @@ def ground_distance(row: float, height: int, camera_height: float, pitch_deg: fl
     return camera_height / math.tan(below) if below > 1e-6 else math.inf
 
 
+def floor_point(camera: Camera, pose: Pose, col: float, row: float, size: int,
+                cap_m: float = math.inf) -> tuple[float, float, float] | None:
+    """World (x, y) of the floor point seen at pixel (``col``, ``row``) of a ``size`` frame taken at ``pose``, and
+    its horizontal distance from the robot; at most ``cap_m`` away (a farther point is pulled in along its ray).
+    None when the pixel looks at or above the horizon. The camera's own pinhole geometry (Camera.ray_through)."""
+    u, v = (col + 0.5) / size * 2 - 1, 1 - (row + 0.5) / size * 2
+    origin, d = camera.ray_through(pose, u, v)
+    if d[2] > -1e-6:
+        return None
+    s = -origin[2] / d[2]
+    dx, dy = s * d[0], s * d[1]
+    r = math.hypot(dx, dy)
+    if r > cap_m:
+        dx, dy, r = dx * cap_m / r, dy * cap_m / r, cap_m
+    return float(origin[0] + dx), float(origin[1] + dy), float(r)
+
+
 # ------------------------------------------------------------------------------------------ the loop
+STRUCTURE = ("background", "floor", "wall", "ceiling", "window", "painting", "door")
 class BudgetExhausted(Exception):
     """The step budget ran out."""
 
@@ -186,8 +206,15 @@ class Outcome:
 class Navigator:
     """Algorithm 1 on a robot with a segmenter, for one target class.
 
+    The paper's three procedures, with what it leaves open filled in (docs/NAV.md, "Ours"): the exploration
+    memory of :mod:`ulrzoo.nav.exploration` (openings, and the trail to go back along), a full recovery turn only
+    at a new place (``recovery: new_place``; ``every_move`` is the paper read literally), a target seen in a
+    frame of the floor moves approached at once, a step budget, and an approach that backs off and comes from
+    another side when bumping gains nothing.
+
     Args:
-        robot: a SimRobot (``capture``/``rotate``/``forward``/``pose``, and ``truth`` for the record).
+        robot: a SimRobot (``capture``/``rotate``/``forward``/``pose``, and ``truth`` for the record). ``pose()``
+            is what the robot believes (its odometry); the navigator never sees the true pose.
         segmenter: Frame, robot -> Segmentation; ``class_names`` says what its ids mean.
         target: a class name the segmenter predicts.
         cfg: the ``algorithm`` node of conf/nav.
@@ -201,13 +228,21 @@ class Navigator:
                               "(the protocol's targets are sofa, chair, table, painting)")
         self.robot, self.segmenter, self.cfg = robot, segmenter, cfg
         self.target, self.floor = names.index(target), names.index("floor")
+        # what the floor can run on behind (not the house's shell: walls and what hangs on them)
+        self.furniture = [i for i, n in enumerate(names) if n not in STRUCTURE]
         self.looks: list[Look] = []
         self.waypoints: list[tuple[float, float]] = []
         self.recovered_at: list[tuple[float, float]] = []
+        self.approached_from: list[tuple[float, float]] = []
         self.size = int(segmenter.size)
         self.px = self.size / float(cfg["reference_size"])   # pixel constants are given at 384
         self.planning_seconds = 0.0
-        self.camera = (float(camera_height), float(pitch_deg), float(vfov_deg))
+        self.camera = Camera(float(camera_height), float(pitch_deg), float(vfov_deg))
+        self.map = ExplorationMap(self.camera, self.size, radius=float(getattr(robot, "radius", 0.2)),
+                                  range_m=float(cfg["map_range_m"]), min_opening_m=float(cfg["min_opening_m"]),
+                                  max_attempts=int(cfg["max_attempts"]))
+        p = robot.pose()
+        self.map.walk(p.x, p.y)
 
     # --- robot calls under the budget ------------------------------------------------------------
     def _spend(self) -> None:
@@ -220,26 +255,39 @@ class Navigator:
 
     def _forward(self, m: float) -> float:
         self._spend()
-        return self.robot.forward(m)
+        moved = self.robot.forward(m)
+        p = self.robot.pose()
+        self.map.walk(p.x, p.y)
+        if moved < float(m) - 0.03:
+            self.map.bumped(p)
+        return moved
+
+    def _here(self) -> tuple[float, float]:
+        p = self.robot.pose()
+        return (p.x, p.y)
 
     def look(self, phase: str) -> np.ndarray:
         frame = self.robot.capture()
         seg = self.segmenter(frame, self.robot)
         p = self.robot.pose()
         self.looks.append(Look(phase, (p.x, p.y, p.yaw), frame.lr, seg.sr, seg.pred, self.robot.truth(), seg.seconds))
+        self.map.observe(p, seg.pred == self.floor, np.isin(seg.pred, self.furniture))
         return seg.pred
 
     # --- the three procedures ------------------------------------------------------------------
     def semantic_recovery(self) -> list[tuple[float, np.ndarray]]:
         """A 360-degree turn, one segmented frame every 360/N degrees -> [(heading, prediction)]."""
         n = int(self.cfg["recovery_frames"])
-        p = self.robot.pose()
-        self.recovered_at.append((p.x, p.y))
+        self.recovered_at.append(self._here())
         frames = []
         for _ in range(n):
             frames.append((self.robot.pose().yaw, self.look("recovery")))
             self._rotate(360.0 / n)
         return frames
+
+    def in_view(self, pred: np.ndarray) -> bool:
+        """The target "is in S": it covers at least ``min_target_pixels`` of the frame."""
+        return class_fraction(pred, self.target) >= float(self.cfg["min_target_pixels"])
 
     def seen(self, frames) -> set[int]:
         least = float(self.cfg["min_target_pixels"])
@@ -250,18 +298,28 @@ class Navigator:
         if abs(delta) > 1e-6:
             self._rotate(delta)
 
+    def _face(self, point: tuple[float, float]) -> None:
+        x, y = self._here()
+        if math.dist((x, y), point) > 1e-6:
+            self._turn_to(math.degrees(math.atan2(point[1] - y, point[0] - x)))
+
     def object_goal_navigation(self, frames) -> str:
-        """Face the recovery frame that shows most of the target, then: rotate in fixed steps until the
-        target's centre is on the centreline, move forward, until it covers the stop fraction.
-        -> "found", "lost" (a full turn without the target) or "blocked" (bumped three times running)."""
+        """Face the frame that shows most of the target, then: rotate in fixed steps until the target's centre
+        is on the centreline, move forward, until it covers the stop fraction. A bump steps aside (alternating
+        sides) and re-aligns; when bumps stop gaining coverage (``stale_bumps`` running), the robot backs off
+        and comes at the target from another side (``reposition_m``).
+        -> "found", "lost" (a full turn without the target) or "blocked" (``max_bumps`` bumps)."""
+        self.approached_from.append(self._here())
         heading, _ = max(frames, key=lambda hp: class_fraction(hp[1], self.target))
         self._turn_to(heading)
         step, tol = float(self.cfg["align_step_deg"]), float(self.cfg["align_tolerance"])
-        lost = blocked = 0
+        lost = bumps = stale = 0
+        best = 0.0
         turn = step          # the way to search when the target leaves the view: where it was last seen
         while True:
             pred = self.look("approach")
-            if reached(pred, self.target, float(self.cfg["stop_fraction"])):
+            cover = class_fraction(pred, self.target)
+            if cover >= float(self.cfg["stop_fraction"]):
                 return "found"
             centre = target_centre(pred, self.target)
             if centre is None:
@@ -275,15 +333,59 @@ class Navigator:
                 turn = -step if alignment_offset(centre[0], pred.shape[1]) > 0 else step
                 self._rotate(turn)
                 continue
-            if self._forward(float(self.cfg["approach_m"])) < 1e-3:
-                # a bump (added: the paper's robot had bumpers): step aside, alternating sides, and re-align
-                blocked += 1
-                if blocked > int(self.cfg["max_bumps"]):
-                    return "blocked"
-                side = 1.0 if blocked % 2 else -1.0
+            if self._forward(float(self.cfg["approach_m"])) >= 1e-3:
+                continue
+            # a bump (added: the paper's robot had bumpers)
+            bumps += 1
+            if bumps > int(self.cfg["max_bumps"]):
+                return "blocked"
+            stale = 0 if cover > best + 0.02 else stale + 1
+            best = max(best, cover)
+            side = 1.0 if bumps % 2 else -1.0
+            if stale >= int(self.cfg["stale_bumps"]):
+                stale = 0
+                if not self._go_round(pred):
+                    self._reposition(side)
+            else:
                 self._rotate(side * float(self.cfg["sidestep_deg"]))
                 self._forward(float(self.cfg["sidestep_m"]))
                 self._rotate(-side * float(self.cfg["sidestep_deg"]))
+
+    def _go_round(self, pred: np.ndarray) -> bool:
+        """Bumping gains nothing: take the map's route to where the floor ends under the target (the floor
+        point in the column of its centre), then face the target again. Whether there was such a route."""
+        centre = target_centre(pred, self.target)
+        if centre is None:
+            return False
+        col = int(round(centre[0]))
+        rows = np.nonzero(pred[:, col] == self.floor)[0]
+        if rows.size == 0:
+            return False
+        p = self.robot.pose()
+        goal = floor_point(self.camera, p, col, float(rows.min()), self.size, float(self.cfg["map_range_m"]))
+        if goal is None:
+            return False
+        route = self.map.route_to(self._here(), goal[:2])
+        if not route:
+            return False
+        for point in route:
+            self._face(point)
+            if self._forward(math.dist(self._here(), point)) < 1e-3:
+                break
+        self._face(goal[:2])
+        return True
+
+    def _reposition(self, side: float) -> None:
+        """Back off and come at the target from another side: turn round, move back ``reposition_m``, go
+        ``reposition_m`` sideways, and face where the target was (a metre ahead of the bump)."""
+        p = self.robot.pose()
+        aim = (p.x + math.cos(math.radians(p.yaw)), p.y + math.sin(math.radians(p.yaw)))
+        d = float(self.cfg["reposition_m"])
+        self._rotate(180.0)
+        self._forward(d)
+        self._rotate(-side * 90.0)
+        self._forward(d)
+        self._face(aim)
 
     def plan_waypoint(self, pred: np.ndarray) -> tuple[float, bool] | None:
         """FloorBasedNavigation on one frame: the rotation (degrees, + = right) towards the nearest waypoint
@@ -297,65 +399,80 @@ class Navigator:
         branch = bool(detect_branches(line, float(self.cfg["branch_px"]) * self.px))
         return pixel_to_degrees(dx, pred.shape[1], float(self.cfg["hfov_deg"])), branch
 
-    def floor_based_navigation(self, frames) -> tuple[float, float, float] | None:
-        """The recovery frame to leave by. Each frame with a valid waypoint proposes a destination: the
-        centreline's far end on the floor (its distance from the camera geometry, capped at ``explore_m``),
-        in the waypoint's direction. Destinations within ``novelty_m`` of a place already visited (a recovery
-        point or any point of the path) are
-        not valid (added: a memory, so that a fully explored house ends "not found"). Preferred: branches
-        (openings into new areas), then the destination farthest from every place recovered from.
-        -> (heading, world x, world y) of the destination, or None ("not found")."""
-        p = self.robot.pose()
-        cap, novelty = float(self.cfg["explore_m"]), float(self.cfg["novelty_m"])
-        best, best_score = None, -math.inf
+    def note_branches(self, frames) -> None:
+        """The paper's branch rule on the frames taken here: where a frame's floor boundary leaves its fitted line
+        by ``branch_px``, the floor point there (at most ``explore_m`` away) marks a branch; openings near one are
+        preferred."""
+        x, y = self._here()
         for heading, pred in frames:
+            line = floor_centreline(pred == self.floor)
+            for b in detect_branches(line, float(self.cfg["branch_px"]) * self.px):
+                i = line.rows.index(b.row)
+                col = line.left[i] if b.side == "left" else line.right[i]
+                p = floor_point(self.camera, Pose(x, y, heading), col, b.row, self.size, float(self.cfg["explore_m"]))
+                if p is not None:
+                    self.map.add_branch(p[0], p[1])
+
+    def floor_based_navigation(self, frames) -> tuple[Opening, list[tuple[float, float]]] | None:
+        """The opening to leave by: the nearest along the seen floor (branches preferred by
+        ``branch_bonus_m``), with the route there. None: no opening is left ("not found")."""
+        self.note_branches(frames)
+        return self.map.next_opening(self._here(), float(self.cfg["branch_bonus_m"]))
+
+    def _new_place(self) -> bool:
+        here = self._here()
+        return all(math.dist(here, q) >= float(self.cfg["novelty_m"]) for q in self.recovered_at)
+
+    def move_to(self, opening: Opening, route: list[tuple[float, float]]) -> list[tuple[float, np.ndarray]]:
+        """MoveTo(w): along the planned route to the opening (a look after each leg), then the paper's floor
+        moves on into what lies beyond it. -> the frames to decide on next: a frame that showed the target,
+        else a recovery turn if this is a new place (or after every move: ``recovery: every_move``), else none."""
+        self.waypoints.append((opening.x, opening.y))
+        for _ in range(int(self.cfg["max_replans"]) + 1):   # a bump marks the map; the route is planned again
+            bumped = False
+            for point in route:
+                self._face(point)
+                leg = math.dist(self._here(), point)
+                bumped = self._forward(leg) < leg - 0.03
+                pred = self.look("floor")
+                if self.in_view(pred):
+                    return [(self.robot.pose().yaw, pred)]
+                if bumped:
+                    break
+            if not bumped:
+                break
+            route = self.map.route_to(self._here(), (opening.x, opening.y), within_m=0.3) or []
+            if not route:
+                break
+        self.map.tried(opening)   # if it is still an opening after this visit, the next visit is its last
+        spotted = self._move_on()
+        if spotted is not None:
+            return [spotted]
+        if str(self.cfg["recovery"]) == "every_move" or self._new_place():
+            return self.semantic_recovery()
+        return []
+
+    def _move_on(self) -> tuple[float, np.ndarray] | None:
+        """The paper's floor moves: up to ``max_floor_moves`` moves of ``floor_move_m``, each re-planned on a
+        fresh frame's floor centreline (rotate by the nearest waypoint's offset, move forward); a waypoint
+        turning more than ``max_waypoint_turn_deg`` from the heading the robot came in on is not taken.
+        -> (heading, frame) of a frame in which the target is in view (the approach starts at once), else None."""
+        heading = self.robot.pose().yaw
+        for _ in range(int(self.cfg["max_floor_moves"])):
+            pred = self.look("floor")
+            if self.in_view(pred):
+                return self.robot.pose().yaw, pred
             plan = self.plan_waypoint(pred)
             if plan is None:
-                continue
-            turn, branch = plan
-            line = floor_centreline(pred == self.floor)
-            reach = min(cap, ground_distance(line.rows[-1], pred.shape[0], *self.camera))
-            h = heading - turn
-            dest = (p.x + reach * math.cos(math.radians(h)), p.y + reach * math.sin(math.radians(h)))
-            clearance = min(math.dist(dest, q) for q in self._visited())
-            if clearance < novelty:
-                continue   # leads back to where the robot has already looked around
-            score = clearance + (float(self.cfg["branch_bonus_m"]) if branch else 0.0)
-            if score > best_score:
-                best, best_score = (h, *dest), score
-        return best
-
-    def _visited(self) -> list[tuple[float, float]]:
-        """Places already seen from: where recoveries were made and every point of the path so far."""
-        return self.recovered_at + [(x, y) for x, y, _ in self.robot.odometry.trajectory]
-
-    def move_to(self, goal: tuple[float, float, float]) -> None:
-        """MoveTo(w): face the waypoint, then up to ``max_floor_moves`` moves, each re-planned on a fresh
-        frame's floor (rotate by the waypoint's offset, move forward)."""
-        heading, gx, gy = goal
-        self.waypoints.append((gx, gy))
-        self._turn_to(heading)
-        p0 = self.robot.pose()
-        try:
-            self._move_towards(gx, gy)
-        finally:
-            p1 = self.robot.pose()
-            if math.dist((p0.x, p0.y), (p1.x, p1.y)) < 0.5 * float(self.cfg["floor_move_m"]):
-                self.recovered_at.append((gx, gy))   # unreachable from here: do not pick it again
-
-    def _move_towards(self, gx: float, gy: float) -> None:
-        for _ in range(int(self.cfg["max_floor_moves"])):
-            p = self.robot.pose()
-            if math.dist((p.x, p.y), (gx, gy)) < 0.5 * float(self.cfg["floor_move_m"]):
-                return
-            plan = self.plan_waypoint(self.look("floor"))
-            if plan is None:
-                return
-            turn, _ = plan
-            if abs(turn) > 1.0:
-                self._rotate(-turn)
+                return None
+            yaw = self.robot.pose().yaw - plan[0]
+            if abs((yaw - heading + 180.0) % 360.0 - 180.0) > float(self.cfg["max_waypoint_turn_deg"]):
+                return None
+            if abs(plan[0]) > 1.0:
+                self._rotate(-plan[0])
             if self._forward(float(self.cfg["floor_move_m"])) < 1e-3:
-                return
+                return None
+        return None
 
     def run(self) -> Outcome:
         """Algorithm 1, until found, "not found" or the step budget."""
@@ -363,22 +480,21 @@ class Navigator:
         reason = "step budget"
         try:
             frames = self.semantic_recovery()
-            skip_goal = False
             while True:
-                if self.target in self.seen(frames) and not skip_goal:
+                here = self._here()
+                tried_here = any(math.dist(here, q) < float(self.cfg["novelty_m"]) for q in self.approached_from)
+                if frames and self.target in self.seen(frames) and not tried_here:
                     if self.object_goal_navigation(frames) == "found":
                         reason = "found"
                         break
-                    frames = self.semantic_recovery()   # lost or blocked: look around, explore on
-                    skip_goal = True
+                    # lost or blocked: explore on from here (a look around if this is a new place)
+                    frames = self.semantic_recovery() if self._new_place() else []
                     continue
-                skip_goal = False
                 goal = self.floor_based_navigation(frames)
                 if goal is None:
                     reason = "not found"
                     break
-                self.move_to(goal)
-                frames = self.semantic_recovery()
+                frames = self.move_to(*goal)
         except BudgetExhausted:
             pass
         total = time.perf_counter() - t0

@@ -18,7 +18,7 @@ import re
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from ulrzoo.config.compose import CONF_DIR, config_keys, nearest_keys
-from ulrzoo.config.validation import BOOLEAN, Rule, integer, number, shown  # noqa: F401  (BOOLEAN: for further rules)
+from ulrzoo.config.validation import BOOLEAN, Rule, integer, number, shown
 from ulrzoo.core.errors import ConfigError
 from ulrzoo.data.classes import CLASS_NAMES
 
@@ -26,6 +26,7 @@ NAV_CONFIG_NAME = "nav/default"
 NAV_CONFIG = CONF_DIR / "nav" / "default.yaml"
 ENGINE_METHODS = ("render", "depth_mm", "ray", "collides", "close")
 STARTS = ("corridor", "room")
+RECOVERY = ("new_place", "every_move")   # when a full recovery turn is made (algorithm.recovery)
 
 
 def _is_list(v, n: int | None = None) -> bool:
@@ -52,6 +53,10 @@ NAV_RULES: tuple[tuple[str, Rule], ...] = (
     ("algorithm.waypoint_interval_px", _POSITIVE), ("algorithm.branch_px", _POSITIVE),
     ("algorithm.reference_size", integer(1)), ("algorithm.floor_move_m", _POSITIVE),
     ("algorithm.max_floor_moves", integer(1)), ("algorithm.explore_m", _POSITIVE), ("algorithm.novelty_m", number(0.0)),
+    ("algorithm.max_waypoint_turn_deg", number(0.0, 180.0)), ("algorithm.map_range_m", _POSITIVE),
+    ("algorithm.min_opening_m", number(0.0)), ("algorithm.max_attempts", integer(1)), ("algorithm.max_replans", integer(0)),
+    ("algorithm.recovery", Rule(lambda v: v in RECOVERY, f"one of {', '.join(RECOVERY)}")),
+    ("algorithm.stale_bumps", integer(1)), ("algorithm.reposition_m", _POSITIVE),
     ("algorithm.branch_bonus_m", number(0.0)), ("algorithm.hfov_deg", _ANGLE), ("algorithm.max_steps", integer(1)),
     ("algorithm.max_align_rotations", integer(1)), ("algorithm.max_bumps", integer(0)),
     ("algorithm.sidestep_deg", number(-360.0, 360.0)), ("algorithm.sidestep_m", number(0.0)),
@@ -63,12 +68,15 @@ NAV_RULES: tuple[tuple[str, Rule], ...] = (
     ("render.size", integer(16, null=True)), ("render.oracle_size", integer(16)),
     ("protocol.targets", _subset(tuple(CLASS_NAMES[1:]), "class names")),
     ("protocol.starts", _subset(STARTS, "start kinds")),
-    ("protocol.repeats", integer(1)), ("protocol.world_seed", integer(0, 2**32 - 1)),
+    ("protocol.repeats", integer(1)), ("protocol.world_seed", integer(0, 2**32 - 1)), ("protocol.houses", integer(1)),
+    ("model.backend", Rule(lambda v: v in ("eager", "onnx", "torchscript", "pt2"), "one of eager, onnx, torchscript, pt2")),
+    ("model.precision", Rule(lambda v: v in ("fp32", "bf16", "int8"), "one of fp32, bf16, int8")),
+    ("noise.rotation_deg", number(0.0, 45.0)), ("noise.forward_frac", number(0.0, 0.5)), ("noise.oracle", BOOLEAN),
     ("paths.output_dir", Rule(lambda v: isinstance(v, str) and bool(v.strip()), "a folder (a non-empty path)")),
 )
 # The settings that make an episode what it is (with the model file and the trial): an episode file is reused only
 # when they match. protocol.targets/starts/repeats only choose which trials run; paths.output_dir is where they go.
-EPISODE_SETTINGS = ("engine", "algorithm", "robot", "world", "protocol.world_seed")
+EPISODE_SETTINGS = ("engine", "algorithm", "robot", "world", "noise", "model", "protocol.world_seed")
 
 
 # ---- composing -------------------------------------------------------------------------------------------

@@ -25,9 +25,17 @@ from ulrzoo.data.classes import CLASS_INDEX, CLASS_NAMES, PALETTE, colorize
 from ulrzoo.nav.algorithm import Navigator, Outcome, class_fraction
 from ulrzoo.nav.config import EPISODE_SETTINGS
 from ulrzoo.nav.engine import Pose, make_engine
-from ulrzoo.nav.robot import SimRobot, check_start, circle_hits
-from ulrzoo.nav.scoring import shortest_path, spl, success_viewpoints, temporal_consistency
-from ulrzoo.nav.world import TARGET_CLASSES, World, build_world
+from ulrzoo.nav.feasibility import feasible_world
+from ulrzoo.nav.robot import ActuationNoise, SimRobot, check_start, circle_hits
+from ulrzoo.nav.scoring import (
+    distance_to_instances,
+    shortest_path,
+    soft_spl,
+    spl,
+    success_viewpoints,
+    temporal_consistency,
+)
+from ulrzoo.nav.world import TARGET_CLASSES, World
 
 STARTS = ("corridor", "room")
 
@@ -41,9 +49,12 @@ class Episode:
     record: dict[str, Any]
 
 
-def start_pose(world: World, start: str, seed: int, radius: float) -> Pose:
-    """A seeded collision-free start: ``corridor`` (anywhere along it) or ``room`` (inside a random room),
-    any heading; or ``X,Y,YAW`` given explicitly (checked: never inside a wall or furniture)."""
+def start_pose(world: World, start: str, target: str, radius: float) -> Pose:
+    """The protocol's fixed starts (the paper's: one in the corridor, one inside the room): ``corridor`` is
+    0.6 m into the corridor from its x = 0 end, facing along it; ``room`` is the free point nearest the middle of
+    the room that holds the first instance of ``target`` (each target's own room), facing away from its door.
+    ``X,Y,YAW`` gives one explicitly (checked: never inside a wall or furniture). A house without the target
+    starts ``room`` in its first room."""
     if start not in STARTS:
         try:
             x, y, yaw = (float(v) for v in start.split(","))
@@ -52,18 +63,34 @@ def start_pose(world: World, start: str, seed: int, radius: float) -> Pose:
         pose = Pose(x, y, yaw % 360)
         check_start(world, pose, radius)
         return pose
-    rng = np.random.default_rng([int(seed), 31, STARTS.index(start)])
     obstacles = world.obstacles()
-    for _ in range(500):
-        if start == "corridor":
-            r = world.corridor
-            x, y = rng.uniform(r.x0 + 0.5, r.x1 - 0.5), rng.uniform(-0.25, 0.25)
-        else:
-            r = world.rooms[int(rng.integers(len(world.rooms)))]
-            x, y = rng.uniform(r.x0 + 0.4, r.x1 - 0.4), rng.uniform(r.y0 + 0.4, r.y1 - 0.4)
-        if not any(circle_hits(x, y, radius + 0.05, o) for o in obstacles):
-            return Pose(float(x), float(y), float(rng.uniform(0, 360)))
-    raise RuntimeError(f"nav: no free {start} start found in plan {world.plan_seed}")
+    if start == "corridor":
+        c = world.corridor
+        centre, yaw = (c.x0 + 0.6, (c.y0 + c.y1) / 2), 0.0
+    else:
+        rooms = [p.room for p in world.pieces if p.cls == target and p.room >= 0]
+        i = rooms[0] if rooms else 0
+        centre, yaw = world.rooms[i].centre, 90.0 if world.room_side[i] > 0 else 270.0
+    ring = sorted(((dx, dy) for dx in np.arange(-2.0, 2.01, 0.1) for dy in np.arange(-2.0, 2.01, 0.1)),
+                  key=lambda d: (round(float(np.hypot(*d)), 6), d))
+    clear = 0.05
+    for dx, dy in ring:
+        x, y = float(centre[0] + dx), float(centre[1] + dy)
+        if world.region_of(x, y) is not None and not any(circle_hits(x, y, radius + clear, o) for o in obstacles):
+            return Pose(x, y, yaw)
+    raise RuntimeError(f"nav: no free {start} start within 2 m of {centre} in plan {world.plan_seed}")
+
+
+def trial_noise(cfg, segmenter, target: str, start: str, seed: int, house: int) -> ActuationNoise:
+    """The actuation noise of one trial (conf/nav ``noise``), drawn from (house, target, start, repeat): the same
+    trial is the same episode, another repeat another trajectory in the same house. Off for the oracle unless
+    ``noise.oracle`` (its row is the algorithm alone)."""
+    n = cfg.noise
+    if segmenter.name == "oracle" and not bool(n.oracle):
+        return ActuationNoise()
+    words = [int(house), int(seed), *(ord(ch) for ch in f"{target}/{start}")]
+    draw = int(np.random.SeedSequence(words).generate_state(1)[0])
+    return ActuationNoise(float(n.rotation_deg), float(n.forward_frac), draw)
 
 
 def _leaves(value, prefix: str) -> dict[str, Any]:
@@ -78,7 +105,7 @@ def _leaves(value, prefix: str) -> dict[str, Any]:
     return {prefix: value}
 
 
-def episode_key(cfg, segmenter, target: str, start: str, seed: int) -> dict[str, Any]:
+def episode_key(cfg, segmenter, target: str, start: str, seed: int, house: int = 0) -> dict[str, Any]:
     """What makes an episode what it is: the model file (its sha256; ``oracle`` for the ground truth), the settings
     that change an episode (EPISODE_SETTINGS, and the render size they give this model) and the trial. Recorded in
     every episode file; an episode is reused only under an equal key (JSON-normalised, so a file's key compares
@@ -88,7 +115,7 @@ def episode_key(cfg, segmenter, target: str, start: str, seed: int) -> dict[str,
         settings.update(_leaves(OmegaConf.select(cfg, k), k))
     key = {"model": getattr(segmenter, "sha256", None) or str(segmenter.name),
            "render_size": int(cfg.render.size or segmenter.size), "settings": dict(sorted(settings.items())),
-           "trial": {"target": str(target), "start": str(start), "seed": int(seed)}}
+           "trial": {"target": str(target), "start": str(start), "seed": int(seed), "house": int(house)}}
     return json.loads(json.dumps(key))
 
 
@@ -142,16 +169,22 @@ def check_out(folder: Path, setting: str = "out") -> Path:
 
 
 def run_episode(segmenter, cfg, target: str, start: str = "corridor", seed: int = 0,
-                world: World | None = None) -> Episode:
-    """One episode of ``target`` from ``start`` with the protocol's repeat ``seed`` (it perturbs the
-    furniture layout of the fixed house ``protocol.world_seed`` and the start pose)."""
+                world: World | None = None, house: int = 0) -> Episode:
+    """One episode of ``target`` from ``start``, repeat ``seed``, in house ``house`` (plan seed
+    ``protocol.world_seed + house``, made feasible: :mod:`ulrzoo.nav.feasibility`). Repeats are real
+    repetitions: the house and the start are the same, the actuation noise (conf/nav ``noise``) is drawn anew.
+    ``world``: a house of the caller's instead (not checked for feasibility)."""
     if target not in CLASS_INDEX or target in ("background",):
         raise ConfigError(f"nav: unknown target class {target!r}; choose one of {list(TARGET_CLASSES)} "
                           f"(or another of {list(CLASS_NAMES[1:])})")
-    if world is None:
-        world = build_world(cfg.world, plan_seed=int(cfg.protocol.world_seed), layout_seed=int(seed))
     rc = cfg.robot
-    pose = start_pose(world, start, seed, float(rc.radius))
+    t0 = time.perf_counter()
+    goals = None
+    if world is None:
+        feasible = feasible_world(cfg, plan_seed=int(cfg.protocol.world_seed) + int(house))
+        world, goals = feasible.world, feasible.viewpoints.get(target)
+    setup_world_s = time.perf_counter() - t0   # checked once per house and process: the evaluation's cost
+    pose = start_pose(world, start, target, float(rc.radius))
     t0 = time.perf_counter()
     engine = make_engine(cfg, world)
     size = int(cfg.render.size or segmenter.size)
@@ -159,28 +192,34 @@ def run_episode(segmenter, cfg, target: str, start: str = "corridor", seed: int 
     def degrade(rgb: np.ndarray) -> np.ndarray:   # the model's own degradation: HR view -> its ULR frame
         return segmenter.preprocess(rgb)[0]
 
+    noise = trial_noise(cfg, segmenter, target, start, seed, house)
     robot = SimRobot(engine, pose, size, degrade, privacy=segmenter.privacy, radius=float(rc.radius),
-                     collision_step=float(rc.collision_step_m))
+                     collision_step=float(rc.collision_step_m), noise=noise)
     navigator = Navigator(robot, segmenter, target, cfg.algorithm, float(rc.camera_height),
                           float(rc.camera_pitch_deg), float(rc.fovy_deg))
     build_s = time.perf_counter() - t0
     outcome = navigator.run()
     t1 = time.perf_counter()   # scoring (the success viewpoints of SPL) is the evaluation's cost, not the robot's
-    goals = success_viewpoints(engine, target, float(rc.radius), float(cfg.algorithm.stop_fraction))
-    scoring_s = time.perf_counter() - t1
+    if goals is None:
+        goals = success_viewpoints(engine, target, float(rc.radius), float(cfg.algorithm.stop_fraction))
     engine.close()
     last = outcome.looks[-1]
     tid = list(segmenter.class_names).index(target)
     truth_cover = class_fraction(last.truth, CLASS_INDEX[target])
     success = truth_cover >= float(cfg.algorithm.stop_fraction)
-    shortest = shortest_path(world, (pose.x, pose.y), goals, float(rc.radius))
+    radius = float(rc.radius)
+    end = robot.true_pose()
+    shortest = shortest_path(world, (pose.x, pose.y), goals, radius)
+    final = 0.0 if success else shortest_path(world, (end.x, end.y), goals, radius)
+    to_object = distance_to_instances(world, (end.x, end.y), target, radius)
+    scoring_s = time.perf_counter() - t1 + setup_world_s
     o = robot.odometry
     n = len(outcome.looks)
     model_s = sum(lk.model_seconds for lk in outcome.looks)
     tc = temporal_consistency([lk.pred for lk in outcome.looks], [lk.truth for lk in outcome.looks])
     record = {
-        "key": episode_key(cfg, segmenter, target, start, seed),
-        "target": target, "start": start, "seed": int(seed), "segmenter": segmenter.name,
+        "key": episode_key(cfg, segmenter, target, start, seed, house),
+        "target": target, "start": start, "seed": int(seed), "house": int(house), "segmenter": segmenter.name,
         "world": {"plan_seed": world.plan_seed, "layout_seed": world.layout_seed, "rooms": len(world.rooms),
                   "pieces": [p.cls for p in world.pieces]},
         "start_pose": [pose.x, pose.y, pose.yaw],
@@ -190,9 +229,16 @@ def run_episode(segmenter, cfg, target: str, start: str = "corridor", seed: int 
         "path_length_m": o.path_length, "shortest_path_m": shortest,
         "success_viewpoints": len(goals),
         "spl": spl(success, shortest, o.path_length),
+        "soft_spl": soft_spl(shortest, final, o.path_length),
+        "final_distance_m": final,              # geodesic, from where it stopped to the nearest success viewpoint
+        "distance_to_target_m": to_object,      # from its centre to the nearest instance's surface (geodesic)
+        "success_1m": bool(outcome.found and to_object is not None and to_object <= 1.0),   # Habitat's ObjectNav rule
+        "noise": {"rotation_deg": noise.rotation_deg, "forward_frac": noise.forward_frac, "seed": noise.seed},
+        "odometry_drift_m": math.dist((end.x, end.y), (robot.pose().x, robot.pose().y)),
         "frames_segmented": n, "temporal_consistency": tc,
         "seconds": {"render": robot.render_seconds, "model": model_s, "planning": outcome.planning_seconds,
-                    "setup": build_s, "scoring": scoring_s, "per_frame": (robot.render_seconds + model_s) / max(n, 1)},
+                    "setup": build_s, "scoring": scoring_s, "per_frame": (robot.render_seconds + model_s) / max(n, 1),
+                    "backend": getattr(segmenter, "backend", "eager")},   # what ran the model: eager, onnx fp32, ...
         "render_size": size, "privacy": bool(segmenter.privacy),
         "trajectory": [list(p) for p in o.trajectory], "waypoints": [list(w) for w in outcome.waypoints],
     }

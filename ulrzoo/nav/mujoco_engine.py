@@ -41,6 +41,9 @@ def world_mjcf(world: World) -> str:
     lines = [
         '<mujoco model="ulrzoo-nav">',
         '  <visual><quality shadowsize="0" offsamples="0"/><global offwidth="512" offheight="512"/>'
+        # the near clip plane at 0.1% of the model's extent (MuJoCo's default 1% is 17 cm in a 4-room house:
+        # a robot against a wall saw through it at the frame's corners)
+        '<map znear="0.001"/>'
         '<headlight ambient="0.35 0.35 0.35" diffuse="0.25 0.25 0.25" specular="0 0 0"/></visual>',
         "  <asset>",
         *(f'    <texture name="{m}" type="2d" file="{m}.png"/>' for m in world.materials),

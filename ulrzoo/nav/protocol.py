@@ -44,12 +44,21 @@ def summarize(episodes: list[dict[str, Any]]) -> dict[str, Any]:
                 "success_ci95": list(wilson_interval(wins, len(eps))) if eps else None,   # 40 trials: about +-.15
                 "spl": _mean(e["spl"] for e in eps)}
 
+    def rate(key):
+        return _mean(e.get(key) for e in episodes)
+
     seconds = {k: _mean(e["seconds"][k] for e in episodes) for k in ("render", "model", "planning", "setup")}
     seconds["episode"] = float(sum(v for v in seconds.values() if v is not None))   # what the robot's episode costs
     seconds["scoring"] = _mean(e["seconds"].get("scoring") for e in episodes)        # SPL's viewpoints (evaluation only)
     return {
         **block(episodes),
         "claimed_found": _mean(e["claimed_found"] for e in episodes),
+        "soft_spl": rate("soft_spl"),
+        "final_distance_m": rate("final_distance_m"),
+        "success_1m": rate("success_1m"),
+        "success_1m_ci95": (list(wilson_interval(sum(bool(e.get("success_1m")) for e in episodes), len(episodes)))
+                            if episodes else None),
+        "feasible_trials": sum(e.get("success_viewpoints", 0) > 0 for e in episodes),
         # stricter than the paper's rule: the robot also stopped there because its model said "found"
         "success_and_claimed": _mean(e["success"] and e["claimed_found"] for e in episodes),
         "mean_steps": _mean(e["steps"] for e in episodes),
@@ -59,9 +68,12 @@ def summarize(episodes: list[dict[str, Any]]) -> dict[str, Any]:
         "frames_per_episode": _mean(e["frames_segmented"] for e in episodes),
         "seconds_per_episode": seconds,
         "ms_per_frame": 1000 * (_mean(e["seconds"]["per_frame"] for e in episodes) or 0.0),
+        "backend": ", ".join(sorted({str(e["seconds"].get("backend", "eager")) for e in episodes})),   # which ran the model
         "stop_reasons": {r: sum(e["stop_reason"] == r for e in episodes) for r in sorted({e["stop_reason"] for e in episodes})},
         "by_target": {t: block([e for e in episodes if e["target"] == t]) for t in sorted({e["target"] for e in episodes})},
         "by_start": {s: block([e for e in episodes if e["start"] == s]) for s in sorted({e["start"] for e in episodes})},
+        "by_house": {str(h): block([e for e in episodes if e.get("house", 0) == h])
+                     for h in sorted({e.get("house", 0) for e in episodes})},
     }
 
 
@@ -86,7 +98,14 @@ def model_folder(name: str, segmenter) -> str:
 
 
 def planned_trials(cfg) -> int:
-    return len(cfg.protocol.targets) * len(cfg.protocol.starts) * int(cfg.protocol.repeats)
+    p = cfg.protocol
+    return len(p.targets) * len(p.starts) * int(p.repeats) * int(p.houses)
+
+
+def episode_file(house: int, target: str, start: str, repeat: int) -> str:
+    """``<target>-<start>-seed<r>.json`` in the protocol's house, ``house<h>/...`` in house h > 0."""
+    name = f"{target}-{start}-seed{repeat}.json"
+    return name if house == 0 else f"house{house}/{name}"
 
 
 def evaluate_model(ckpt: str, cfg, out: Path, device: str = "cpu", segmenter=None) -> Path:
@@ -94,7 +113,7 @@ def evaluate_model(ckpt: str, cfg, out: Path, device: str = "cpu", segmenter=Non
     status message (logging, INFO); a trial whose episode file is there already, made under the same key, is
     reused. ``segmenter``: the loaded model of ``ckpt`` (the command loads every model before the first trial)."""
     if segmenter is None:
-        segmenter = load_segmenter(ckpt, device, int(cfg.render.oracle_size))
+        segmenter = load_segmenter(ckpt, device, int(cfg.render.oracle_size), str(cfg.model.backend), str(cfg.model.precision))
     model = None if ckpt == "oracle" else segmenter.loaded
     name = "oracle" if model is None else model_name(ckpt, model)
     folder = out / model_folder(name, segmenter)
@@ -103,33 +122,38 @@ def evaluate_model(ckpt: str, cfg, out: Path, device: str = "cpu", segmenter=Non
     with folder_lock(folder, "navigation evaluation"):
         episodes, reused = [], 0
         t0 = time.perf_counter()
-        for target in cfg.protocol.targets:
-            for start in cfg.protocol.starts:
-                for r in range(int(cfg.protocol.repeats)):
-                    path = folder / "episodes" / f"{target}-{start}-seed{r}.json"
-                    old, why = read_episode(path, episode_key(cfg, segmenter, str(target), str(start), r))
-                    if old is not None:
-                        episodes.append(old)
-                        reused += 1
-                        log.debug("%s: %s from %s (repeat %d): reusing %s", name, target, start, r, path)
-                        continue
-                    if why:
-                        log.warning("%s: running %s again: %s", name, path, why)
-                    record = run_episode(segmenter, cfg, str(target), str(start), r).record
-                    atomic_write_json(path, record)
-                    episodes.append(record)
-                    log.info("%s: %s from %s (repeat %d): %s (%s, %d steps)", name, target, start, r,
-                             "success" if record["success"] else "failure", record["stop_reason"], record["steps"])
+        for house in range(int(cfg.protocol.houses)):
+            for target in cfg.protocol.targets:
+                for start in cfg.protocol.starts:
+                    for r in range(int(cfg.protocol.repeats)):
+                        path = folder / "episodes" / episode_file(house, str(target), str(start), r)
+                        key = episode_key(cfg, segmenter, str(target), str(start), r, house)
+                        old, why = read_episode(path, key)
+                        if old is not None:
+                            episodes.append(old)
+                            reused += 1
+                            log.debug("%s: %s from %s (house %d, repeat %d): reusing %s", name, target, start, house, r, path)
+                            continue
+                        if why:
+                            log.warning("%s: running %s again: %s", name, path, why)
+                        record = run_episode(segmenter, cfg, str(target), str(start), r, house=house).record
+                        atomic_write_json(path, record)
+                        episodes.append(record)
+                        log.info("%s: %s from %s (house %d, repeat %d): %s (%s, %d steps)", name, target, start, house,
+                                 r, "success" if record["success"] else "failure", record["stop_reason"], record["steps"])
         results = {
             "nav": {"ckpt": str(ckpt), "name": name, "zoo": None if model is None else name,
                     "model_sha256": getattr(segmenter, "sha256", None),
                     "run": {} if model is None else dict(model.run), "privacy": bool(segmenter.privacy),
                     "render_size": int(cfg.render.size or segmenter.size),
                     **{k: OmegaConf.to_container(cfg[k], resolve=True)
-                       for k in ("protocol", "algorithm", "robot", "world", "engine")},
+                       for k in ("protocol", "algorithm", "robot", "world", "engine", "noise", "model")},
                     "trials": {"planned": planned_trials(cfg), "ran": len(episodes) - reused, "reused": reused},
                     "ulrzoo_version": __version__},
             "summary": summarize(episodes),
+            # one line per trial, for paired tests between models on the same trials (report: McNemar)
+            "trials": [{"house": int(e.get("house", 0)), "target": e["target"], "start": e["start"], "seed": e["seed"],
+                        "success": bool(e["success"])} for e in episodes],
             "wall_seconds": round(time.perf_counter() - t0, 2),
         }
         return atomic_write_json(folder / "results.json", results)

@@ -23,7 +23,7 @@ from ulrzoo.core.errors import ConfigError
 from ulrzoo.nav.engine import Engine, Pose
 from ulrzoo.nav.world import World, circle_hits
 
-__all__ = ["Frame", "Odometry", "Pose", "Robot", "SimRobot", "check_start", "circle_hits"]
+__all__ = ["ActuationNoise", "Frame", "Odometry", "Pose", "Robot", "SimRobot", "check_start", "circle_hits"]
 
 
 @dataclass
@@ -39,6 +39,22 @@ class Robot(Protocol):
     def rotate(self, deg: float) -> None: ...
     def forward(self, m: float) -> float: ...   # the distance actually moved (a bump stops it early)
     def pose(self) -> Pose: ...
+
+
+@dataclass(frozen=True)
+class ActuationNoise:
+    """What varies between two runs of one trial on a real robot (conf/nav ``noise``): each rotation turns by the
+    command plus a Gaussian error of ``rotation_deg`` (sd, degrees), each forward move goes its distance times
+    1 + a Gaussian error of ``forward_frac`` (sd). The robot's odometry believes the commands, so its pose drifts
+    from the true one. ``seed`` draws the errors (the protocol seeds it per repeat); all zero: exact moves."""
+
+    rotation_deg: float = 0.0
+    forward_frac: float = 0.0
+    seed: int = 0
+
+    @property
+    def off(self) -> bool:
+        return self.rotation_deg == 0 and self.forward_frac == 0
 
 
 @dataclass
@@ -61,17 +77,23 @@ class SimRobot:
         degrade: HR uint8 image -> ULR uint8 frame (the model's own degradation); required in privacy mode.
         privacy: deliver only the ULR frame (default); False delivers the HR frame (full-resolution models).
         radius: the robot's collision circle (m); collision_step: forward() moves in steps of this size.
+        noise: actuation noise (:class:`ActuationNoise`); ``pose()`` is then the odometry's belief, while the
+            camera and the bumper see the true pose (``true_pose()``, simulation only).
     """
 
     def __init__(self, engine: Engine, start: Pose, render_size: int, degrade: Callable[[np.ndarray], np.ndarray] | None,
-                 privacy: bool = True, radius: float = 0.2, collision_step: float = 0.02) -> None:
+                 privacy: bool = True, radius: float = 0.2, collision_step: float = 0.02,
+                 noise: ActuationNoise | None = None) -> None:
         if privacy and degrade is None:
             raise ValueError("SimRobot: privacy mode needs the degradation that makes the ULR frame")
         self.engine, self.world = engine, engine.world
         self.render_size, self.degrade, self.privacy = int(render_size), degrade, bool(privacy)
         self.radius, self.collision_step = float(radius), float(collision_step)
         check_start(self.world, start, self.radius)
-        self._pose = start
+        self._pose = start   # what the odometry believes
+        self._true = start   # where the robot is
+        self.noise = noise or ActuationNoise()
+        self._rng = np.random.default_rng([int(self.noise.seed), 7])
         self._truth: np.ndarray | None = None
         self.odometry = Odometry(trajectory=[(start.x, start.y, start.yaw)])
         self.render_seconds = 0.0
@@ -82,7 +104,7 @@ class SimRobot:
 
     def capture(self) -> Frame:
         t = time.perf_counter()
-        rgb, labels = self.engine.render(self._pose, self.render_size)
+        rgb, labels = self.engine.render(self._true, self.render_size)
         self._truth = labels
         if self.privacy:
             lr = self.degrade(rgb)
@@ -94,36 +116,48 @@ class SimRobot:
         return frame
 
     def rotate(self, deg: float) -> None:
-        p = self._pose
+        err = float(self._rng.normal(0.0, self.noise.rotation_deg)) if self.noise.rotation_deg else 0.0
+        p, t = self._pose, self._true
         self._pose = Pose(p.x, p.y, (p.yaw + float(deg)) % 360.0)
+        self._true = Pose(t.x, t.y, (t.yaw + float(deg) + err) % 360.0)
         self.odometry.steps += 1
         self.odometry.rotations += 1
-        self.odometry.trajectory.append((p.x, p.y, self._pose.yaw))
+        self.odometry.trajectory.append((t.x, t.y, self._true.yaw))
 
     def forward(self, m: float) -> float:
-        """Move ``m`` metres along the heading in small steps; stop before the first contact (a bump)."""
-        p = self._pose
-        heading = math.radians(p.yaw)
+        """Move ``m`` metres along the heading in small steps; stop before the first contact (a bump). Returns the
+        distance the odometry measured (the true one divided by the actuation's error factor)."""
+        gain = 1.0 + (float(self._rng.normal(0.0, self.noise.forward_frac)) if self.noise.forward_frac else 0.0)
+        gain = max(gain, 0.1)
+        t = self._true
+        heading = math.radians(t.yaw)
         ux, uy = math.cos(heading), math.sin(heading)
-        moved, m = 0.0, float(m)
+        moved, goal = 0.0, float(m) * gain
         bumped = False
-        while moved < m - 1e-9:
-            step = min(self.collision_step, m - moved)
-            nx, ny = p.x + ux * (moved + step), p.y + uy * (moved + step)
+        while moved < goal - 1e-9:
+            step = min(self.collision_step, goal - moved)
+            nx, ny = t.x + ux * (moved + step), t.y + uy * (moved + step)
             if self.collides(nx, ny):
                 bumped = True
                 break
             moved += step
-        self._pose = Pose(p.x + ux * moved, p.y + uy * moved, p.yaw)
+        self._true = Pose(t.x + ux * moved, t.y + uy * moved, t.yaw)
+        measured = moved / gain
+        p, yaw = self._pose, math.radians(self._pose.yaw)
+        self._pose = Pose(p.x + math.cos(yaw) * measured, p.y + math.sin(yaw) * measured, p.yaw)
         o = self.odometry
         o.steps += 1
         o.forwards += 1
         o.collisions += int(bumped)
         o.path_length += moved
-        o.trajectory.append((self._pose.x, self._pose.y, p.yaw))
-        return moved
+        o.trajectory.append((self._true.x, self._true.y, t.yaw))
+        return measured
 
     # --- simulation only -----------------------------------------------------------------------
+    def true_pose(self) -> Pose:
+        """Where the robot really is (simulation only: scoring; the navigator sees ``pose()``)."""
+        return self._true
+
     def collides(self, x: float, y: float) -> bool:
         return self.engine.collides(x, y, self.radius)
 

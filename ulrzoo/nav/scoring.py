@@ -43,18 +43,18 @@ def occupancy(world: World, radius: float) -> tuple[np.ndarray, tuple[float, flo
 
 
 def success_viewpoints(engine: Engine, target: str, radius: float, stop_fraction: float, size: int = 32,
-                       step: float = 0.1, max_distance: float = 1.6) -> list[tuple[float, float]]:
+                       step: float = 0.1, max_distance: float = 1.6, piece: int | None = None) -> list[tuple[float, float]]:
     """Free points from which the camera, facing an instance of ``target``, sees it cover ``stop_fraction``
     of the frame: rendered with the engine's labels (the success rule itself), on a ``step`` grid around
-    every instance."""
+    every instance (only the instance ``world.pieces[piece]`` when given)."""
     world = engine.world
     obstacles = world.obstacles()
     out = []
     cls_id = int(CLASS_INDEX[target])
-    for piece in world.pieces:
-        if piece.cls != target:
+    for k, instance in enumerate(world.pieces):
+        if instance.cls != target or (piece is not None and k != piece):
             continue
-        cx, cy = piece.footprint.centre
+        cx, cy = instance.footprint.centre
         for x in np.arange(cx - max_distance, cx + max_distance + 1e-9, step):
             for y in np.arange(cy - max_distance, cy + max_distance + 1e-9, step):
                 if world.region_of(x, y) is None or any(circle_hits(x, y, radius, o) for o in obstacles):
@@ -98,6 +98,38 @@ def spl(success: bool, shortest: float | None, taken: float) -> float:
     if not success or shortest is None:
         return 0.0
     return float(shortest / max(taken, shortest)) if max(taken, shortest) > 0 else 1.0
+
+
+def soft_spl(shortest: float | None, final: float | None, taken: float) -> float:
+    """One episode's term of SoftSPL (Datta et al. 2021): (1 - d_T / d_0) * l / max(p, l), with d_0 = l the
+    shortest path from the start and d_T the geodesic distance left at the end (both to the nearest success
+    viewpoint): partial credit for getting closer. 0 when no viewpoint is reachable; clipped at 0."""
+    if shortest is None or final is None:
+        return 0.0
+    if shortest <= 0:
+        return 1.0 if final <= 0 else 0.0
+    progress = max(0.0, 1.0 - final / shortest)
+    return float(progress * shortest / max(taken, shortest))
+
+
+def distance_to_instances(world: World, point: tuple[float, float], target: str, radius: float) -> float | None:
+    """Geodesic distance (m) from the robot's centre at ``point`` to the surface of the nearest instance of
+    ``target``: the shortest path to a free point touching the instance's footprint (``radius`` + 5 cm from it,
+    sampled every 5 cm round it), plus that gap. Habitat's ObjectNav counts a stop within 1 m of an instance
+    as a success. None without a reachable instance."""
+    goals = []
+    for p in world.pieces:
+        if p.cls != target:
+            continue
+        g = p.footprint.grown(radius + 0.05)
+        xs = np.arange(g.x0, g.x1 + 1e-9, GRID)
+        ys = np.arange(g.y0, g.y1 + 1e-9, GRID)
+        goals += [(float(x), g.y0) for x in xs] + [(float(x), g.y1) for x in xs]
+        goals += [(g.x0, float(y)) for y in ys] + [(g.x1, float(y)) for y in ys]
+    obstacles = world.obstacles()
+    goals = [q for q in goals if world.region_of(*q) is not None and not any(circle_hits(*q, radius, o) for o in obstacles)]
+    d = shortest_path(world, point, goals, radius)
+    return None if d is None else d + radius + 0.05
 
 
 def temporal_consistency(preds: list[np.ndarray], truths: list[np.ndarray]) -> float | None:

@@ -36,6 +36,7 @@ class OracleSegmenter:
     """Ground truth in place of a model: the labels the engine rendered for the last frame."""
 
     name = "oracle"
+    backend = "none"   # no model runs
     privacy = True
     class_names = CLASS_NAMES
     sha256 = None   # no model file
@@ -50,9 +51,14 @@ class OracleSegmenter:
 
 
 class ModelSegmenter:
-    """A trained model: ULR frame (or HR frame for an HR-trained model) -> its segmentation."""
+    """A trained model: ULR frame (or HR frame for an HR-trained model) -> its segmentation.
 
-    def __init__(self, path: str | Path, device: str = "cpu") -> None:
+    ``backend`` (conf/nav ``model.backend``): ``eager`` runs the model in PyTorch; ``onnx``, ``torchscript`` or
+    ``pt2`` run its export (``ulrzoo.deploy``: made on first use and cached), ``precision`` fp32, bf16 (eager) or
+    int8 (onnx). An HR-trained model (PP-384) runs eagerly: the exports take the ULR frame.
+    """
+
+    def __init__(self, path: str | Path, device: str = "cpu", backend: str = "eager", precision: str = "fp32") -> None:
         self.loaded = load_checkpoint(path)
         self.sha256 = sha256_file(self.loaded.path)   # which model file: an episode is reused only for the same one
         if self.loaded.seg is None:
@@ -66,9 +72,23 @@ class ModelSegmenter:
         dev = resolve_device(device)
         model = self.loaded.model if self.privacy else ULRModel(nn.Identity(), self.loaded.seg).eval()
         self.inference = Inference(model.to(dev), self.preprocess, dev)
+        self.backend, self.runner = "eager", None
+        if backend != "eager" or precision != "fp32":
+            if not self.privacy:
+                raise ConfigError(f"nav: model.backend={backend} model.precision={precision}: {self.loaded.path} "
+                                  "segments the HR frame (PP-384), and the exports take the ULR frame; use "
+                                  "model.backend=eager model.precision=fp32 for it")
+            from ulrzoo.deploy.runners import deployed
+            self.runner = deployed(self.loaded, backend, precision, outputs=("labels", "sr"))
+            self.backend = f"{backend} {precision}"
 
     def __call__(self, frame: Frame, robot: SimRobot) -> Segmentation:
         t = time.perf_counter()
+        if self.runner is not None:
+            out = self.runner(frame.lr[None])
+            pred, sr = out["labels"][0].astype(np.uint8), out["sr"][0].astype(np.float32)
+            sr_u8 = (np.clip(sr, 0, 1) * 255).round().astype(np.uint8).transpose(1, 2, 0)
+            return Segmentation(pred, sr_u8, time.perf_counter() - t)
         if self.privacy:
             out = self.inference(frame.lr)
             sr = out["sr"]
@@ -97,11 +117,13 @@ def model_class_names(config: dict | None, where) -> tuple[str, ...]:
     return names
 
 
-def load_segmenter(ckpt: str, device: str = "cpu", oracle_size: int = 64):
-    """``oracle`` -> OracleSegmenter; anything else -> ModelSegmenter of that model file / run folder."""
+def load_segmenter(ckpt: str, device: str = "cpu", oracle_size: int = 64, backend: str = "eager",
+                   precision: str = "fp32"):
+    """``oracle`` -> OracleSegmenter; anything else -> ModelSegmenter of that model file / run folder, run by
+    ``backend`` at ``precision``."""
     if str(ckpt) == "oracle":
         return OracleSegmenter(size=oracle_size)
     try:
-        return ModelSegmenter(ckpt, device=device)
+        return ModelSegmenter(ckpt, device=device, backend=backend, precision=precision)
     except FileNotFoundError as err:   # a path that is no model: the user's to fix (the message says what is wanted)
         raise ConfigError(f"nav: ckpt={ckpt}: {err}") from None

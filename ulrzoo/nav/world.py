@@ -371,3 +371,14 @@ def _furnish(cfg, plan_seed: int, layout_seed: int, required, absent, attempt: i
         if not placed and cls in wanted:
             return None
     return world
+
+
+def lower_piece(world: World, index: int, dz: float, lowest: float) -> bool:
+    """Move piece ``index`` (a painting: its one box) down by ``dz`` metres, unless its centre would sink below
+    ``lowest`` (or its bottom below the floor); whether it moved."""
+    boxes = [b for b in world.boxes if b.piece == index]
+    if not boxes or any(b.centre[2] - dz < max(lowest, b.half[2]) for b in boxes):
+        return False
+    for b in boxes:
+        b.centre = (b.centre[0], b.centre[1], b.centre[2] - dz)
+    return True

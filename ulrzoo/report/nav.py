@@ -11,7 +11,7 @@ import json
 import os
 from pathlib import Path
 
-from ulrzoo.metrics.stats import wilson_interval
+from ulrzoo.metrics.stats import mcnemar_exact, wilson_interval
 from ulrzoo.report.collect import Stat
 from ulrzoo.report.tables import OURS_ONLY, Cell, Column, Row, Table
 
@@ -19,11 +19,44 @@ from ulrzoo.report.tables import OURS_ONLY, Cell, Column, Row, Table
 PAPER_TABLE9 = {"fjl-deep": 0.625, "mmtseg-df": 0.650, "ours": 0.850, "pp384-sam": 0.925}
 ROWS = (("fjl-deep", "FJL-Deep"), ("mmtseg-df", "MMT-Seg-DF"), ("ours", "Ours"),
         ("pp384-sam", "PP-SAM-384 (full-resolution frames)"), ("oracle", "Oracle (ground-truth segmentation)"))
-COLUMNS = (Column("success", "success"), Column("spl", "SPL", diff=False),
-           Column("mean_steps", "steps", 1, diff=False), Column("temporal_consistency", "temp. consistency", diff=False),
+COLUMNS = (Column("success", "success"), Column("spl", "SPL", diff=False), Column("soft_spl", "SoftSPL", diff=False),
+           Column("success_1m", "success 1 m", diff=False), Column("final_distance_m", "final dist. (m)", 2, diff=False),
+           Column("mean_steps", "steps", 1, diff=False), Column("mean_collisions", "collisions", 1, diff=False),
+           Column("temporal_consistency", "temp. consistency", diff=False),
            Column("seconds_per_episode", "s/episode", 1, diff=False),
            Column("trials", "trials", 0, **OURS_ONLY))   # what each row's numbers are over (the protocol may be cut)
 PAPER_PROTOCOL = (4, 2, 5)   # targets x starts x repeats
+# the comparisons the paper's Table 9 makes (its text: Ours beats both ULR baselines, the full-resolution PP-SAM is highest)
+PAIRS = (("ours", "fjl-deep"), ("ours", "mmtseg-df"), ("ours", "pp384-sam"))
+ALPHA = 0.05
+
+
+def _outcomes(runs: list[dict]) -> dict[tuple, bool]:
+    """(house, target, start, repeat) -> success, over a row's evaluations (results.json ``trials``)."""
+    out = {}
+    for r in runs:
+        for t in r.get("trials") or []:
+            out[(t.get("house", 0), t["target"], t["start"], t["seed"])] = bool(t["success"])
+    return out
+
+
+def paired_tests(by_name: dict[str, list[dict]], labels: dict[str, str]) -> list[str]:
+    """McNemar's exact test for each pair of PAIRS that both have evaluations, on the trials both ran: a verdict
+    per pair, in words."""
+    lines = []
+    for a, b in PAIRS:
+        oa, ob = _outcomes(by_name.get(a, [])), _outcomes(by_name.get(b, []))
+        shared = sorted(set(oa) & set(ob))
+        if not shared:
+            continue
+        test = mcnemar_exact([oa[k] for k in shared], [ob[k] for k in shared])
+        if test.p_value >= ALPHA:
+            verdict = "no difference detected"
+        else:
+            verdict = f"{labels[a] if test.only_a > test.only_b else labels[b]} succeeds more often"
+        lines.append(f"{labels[a]} vs {labels[b]}: {test.only_a} vs {test.only_b} trials won by one only, of "
+                     f"{len(shared)} shared, McNemar exact p = {test.p_value:.3g}: {verdict}")
+    return lines
 
 
 def _count(n: int, word: str) -> str:
@@ -116,13 +149,20 @@ def table9(results: list[dict]) -> Table:
                "in a real building; ours: the simulated MuJoCo house of ulrzoo.nav with models trained on "
                "data=simworld. The numbers are NOT comparable to the paper's; the difference column only shows the gap.")
     notes = ["SPL: success weighted by path length (Anderson et al. 2018), shortest path to the nearest success "
-             "viewpoint.", "temp. consistency: share of pixels whose true class is unchanged between consecutive "
+             "viewpoint. SoftSPL (Datta et al. 2021): SPL with partial credit, (1 - d_T / d_0) in place of success. "
+             "success 1 m: Habitat's ObjectNav rule (the robot said found within 1 m of an instance). final dist.: "
+             "geodesic distance left to the nearest success viewpoint.",
+             "temp. consistency: share of pixels whose true class is unchanged between consecutive "
              "frames whose prediction is unchanged too (1.0 for the oracle).",
              "s/episode: render + model + planning + world setup, mean over the trials.",
              "trials: the trials each row's numbers are over (mean over its evaluations)."]
     if intervals:
         notes.append("success, 95% Wilson interval over each row's trials pooled (with 40 trials about +-0.15 "
                      "wide, so closer rows are not told apart): " + "; ".join(intervals) + ".")
+    labels = {key: label for key, label in ROWS}
+    tests = paired_tests(by_name, labels)
+    if tests:
+        notes.append("paired tests on the same trials (the paper's comparisons): " + "; ".join(tests) + ".")
     if empty:
         notes.append(f"left out, no trial ran: {', '.join(str(r.get('_path') or r['nav'].get('name')) for r in empty)}")
     return Table("table9", "Table 9: object-goal navigation", COLUMNS, rows, caption, notes)
