@@ -6,9 +6,10 @@ Ours x DeepLab at 32 px on 8 simworld frames; then an episode with it, and one w
 
 from __future__ import annotations
 
+import logging
+
 import pytest
 
-from ulrzoo.core.errors import ConfigError
 from ulrzoo.nav.config import load_nav_config
 from ulrzoo.nav.episode import run_episode
 from ulrzoo.nav.robot import Frame
@@ -47,7 +48,7 @@ def test_the_hr_segmenter_stage_sees_full_resolution_frames(trained):
     assert not r["privacy"] and r["frames_segmented"] >= 10
 
 
-def test_the_onnx_backend_gives_the_eager_labels_on_recorded_frames(trained, tmp_path, monkeypatch):
+def test_the_onnx_backend_gives_the_eager_labels_on_recorded_frames(trained, tmp_path, monkeypatch, caplog):
     monkeypatch.setenv("ULRZOO_CACHE", str(tmp_path / "cache"))   # the export is made here, not in the user's cache
     eager = ModelSegmenter(trained / "run")
     cfg = load_nav_config(["algorithm.max_steps=30", "world.rooms=[1,1]", "protocol.world_seed=2"])
@@ -58,5 +59,16 @@ def test_the_onnx_backend_gives_the_eager_labels_on_recorded_frames(trained, tmp
     assert len(same) >= 10 and min(same) >= 0.995 and sum(same) / len(same) >= 0.999
     r = run_episode(onnx, cfg, "chair", "room", 0).record
     assert r["seconds"]["backend"] == "onnx fp32" and r["seconds"]["model"] > 0
-    with pytest.raises(ConfigError, match="segments the HR frame"):
-        ModelSegmenter(next(p for p in sorted((trained / "cache").glob("hr_seg-*")) if p.is_dir()), backend="onnx")
+    hr = next(p for p in sorted((trained / "cache").glob("hr_seg-*")) if p.is_dir())
+    with caplog.at_level(logging.WARNING, logger="ulrzoo.nav.segmenter"):
+        assert ModelSegmenter(hr, backend="onnx").backend == "eager"   # PP-384 sees the HR frame: no export
+    assert "segments the HR frame" in caplog.text
+    from ulrzoo.deploy import runners
+
+    def unexportable(*args, **kwargs):
+        raise RuntimeError("Unsupported: ONNX export of operator adaptive_avg_pool2d")
+
+    monkeypatch.setattr(runners, "deployed", unexportable)   # as DFormer at 64 px meets the ONNX exporter
+    with caplog.at_level(logging.WARNING, logger="ulrzoo.nav.segmenter"):
+        assert ModelSegmenter(trained / "run", backend="onnx").backend == "eager"
+    assert "cannot be exported for model.backend=onnx (RuntimeError: Unsupported" in caplog.text

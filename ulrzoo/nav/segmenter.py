@@ -8,6 +8,7 @@ the paper's upper bound does; every other model sees only the ULR frame.
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,6 +24,8 @@ from ulrzoo.data.degrade import Degradation
 from ulrzoo.inference.checkpoint import load_checkpoint
 from ulrzoo.inference.model import Inference, Preprocess, ULRModel, resolve_device
 from ulrzoo.nav.robot import Frame, SimRobot
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -55,7 +58,8 @@ class ModelSegmenter:
 
     ``backend`` (conf/nav ``model.backend``): ``eager`` runs the model in PyTorch; ``onnx``, ``torchscript`` or
     ``pt2`` run its export (``ulrzoo.deploy``: made on first use and cached), ``precision`` fp32, bf16 (eager) or
-    int8 (onnx). An HR-trained model (PP-384) runs eagerly: the exports take the ULR frame.
+    int8 (onnx). An HR-trained model (PP-384) runs eagerly in fp32, with a warning: the exports take the ULR frame;
+    so does a model the backend cannot export (a warning names the exporter's error). Episodes record which ran.
     """
 
     def __init__(self, path: str | Path, device: str = "cpu", backend: str = "eager", precision: str = "fp32") -> None:
@@ -73,14 +77,18 @@ class ModelSegmenter:
         model = self.loaded.model if self.privacy else ULRModel(nn.Identity(), self.loaded.seg).eval()
         self.inference = Inference(model.to(dev), self.preprocess, dev)
         self.backend, self.runner = "eager", None
-        if backend != "eager" or precision != "fp32":
-            if not self.privacy:
-                raise ConfigError(f"nav: model.backend={backend} model.precision={precision}: {self.loaded.path} "
-                                  "segments the HR frame (PP-384), and the exports take the ULR frame; use "
-                                  "model.backend=eager model.precision=fp32 for it")
-            from ulrzoo.deploy.runners import deployed
-            self.runner = deployed(self.loaded, backend, precision, outputs=("labels", "sr"))
-            self.backend = f"{backend} {precision}"
+        if (backend != "eager" or precision != "fp32") and not self.privacy:
+            log.warning("nav: %s segments the HR frame (PP-384) and the exports take the ULR frame: it runs eagerly "
+                        "in fp32, not on model.backend=%s model.precision=%s", self.loaded.path, backend, precision)
+        elif backend != "eager" or precision != "fp32":
+            from ulrzoo.deploy.runners import check_combination, deployed
+            check_combination(backend, precision)   # a wrong pair is the user's to fix: ConfigError
+            try:
+                self.runner = deployed(self.loaded, backend, precision, outputs=("labels", "sr"))
+                self.backend = f"{backend} {precision}"
+            except Exception as err:   # the exporters' errors share no base class (torch.onnx's, torch.jit's, ...)
+                log.warning("nav: %s cannot be exported for model.backend=%s (%s: %s); it runs eagerly in fp32",
+                            self.loaded.path, backend, type(err).__name__, str(err).splitlines()[0][:160])
 
     def __call__(self, frame: Frame, robot: SimRobot) -> Segmentation:
         t = time.perf_counter()
