@@ -176,7 +176,11 @@ def floor_point(camera: Camera, pose: Pose, col: float, row: float, size: int,
 
 
 # ------------------------------------------------------------------------------------------ the loop
-STRUCTURE = ("background", "floor", "wall", "ceiling", "window", "painting", "door")
+# The house's shell: the floor never runs on behind these (the exploration map's openings; everything else is
+# furniture, which the floor can go on behind).
+STRUCTURE = ("background", "floor", "wall", "ceiling", "window", "painting")
+
+
 class BudgetExhausted(Exception):
     """The step budget ran out."""
 
@@ -207,10 +211,10 @@ class Navigator:
     """Algorithm 1 on a robot with a segmenter, for one target class.
 
     The paper's three procedures, with what it leaves open filled in (docs/NAV.md, "Ours"): the exploration
-    memory of :mod:`ulrzoo.nav.exploration` (openings, and the trail to go back along), a full recovery turn only
-    at a new place (``recovery: new_place``; ``every_move`` is the paper read literally), a target seen in a
-    frame of the floor moves approached at once, a step budget, and an approach that backs off and comes from
-    another side when bumping gains nothing.
+    map of :mod:`ulrzoo.nav.exploration` (every frame projected onto the floor; openings, and routes over the seen
+    floor), a full recovery turn only at a new place (``recovery: new_place``; ``every_move`` is the paper read
+    literally), a target seen in any frame approached at once, a step budget, and an approach that goes round
+    (the map's route) or backs off and comes from another side when bumping gains nothing.
 
     Args:
         robot: a SimRobot (``capture``/``rotate``/``forward``/``pose``, and ``truth`` for the record). ``pose()``
@@ -306,8 +310,8 @@ class Navigator:
     def object_goal_navigation(self, frames) -> str:
         """Face the frame that shows most of the target, then: rotate in fixed steps until the target's centre
         is on the centreline, move forward, until it covers the stop fraction. A bump steps aside (alternating
-        sides) and re-aligns; when bumps stop gaining coverage (``stale_bumps`` running), the robot backs off
-        and comes at the target from another side (``reposition_m``).
+        sides) and re-aligns; when bumps stop gaining coverage (``stale_bumps`` running), the robot takes the
+        map's route round (:meth:`_go_round`), else backs off and comes from another side (``reposition_m``).
         -> "found", "lost" (a full turn without the target) or "blocked" (``max_bumps`` bumps)."""
         self.approached_from.append(self._here())
         heading, _ = max(frames, key=lambda hp: class_fraction(hp[1], self.target))

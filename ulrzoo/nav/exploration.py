@@ -120,6 +120,11 @@ class ExplorationMap:
         return (np.floor((np.asarray(y) - self.origin) / self.cell).astype(int),
                 np.floor((np.asarray(x) - self.origin) / self.cell).astype(int))
 
+    def cell_at(self, x: float, y: float) -> tuple[int, int]:
+        """(row, col) of one world point."""
+        i, j = self.cell_of(x, y)
+        return int(i), int(j)
+
     def centre_of(self, i: int, j: int) -> Point:
         return (self.origin + (j + 0.5) * self.cell, self.origin + (i + 0.5) * self.cell)
 
@@ -137,7 +142,7 @@ class ExplorationMap:
     # --- observing -----------------------------------------------------------------------------------------
     def walk(self, x: float, y: float) -> None:
         """The robot stands at (x, y): the disc under its camera's view there is known floor."""
-        i, j = (int(v) for v in self.cell_of(x, y))
+        i, j = self.cell_at(x, y)
         self.stood[i, j] = True
         for a, b in self._disc:
             self.under[i + a, j + b] = True
@@ -193,10 +198,15 @@ class ExplorationMap:
         self.failed.append((opening.x, opening.y))
 
     # --- openings and routes -------------------------------------------------------------------------------
-    def _passable(self, state: np.ndarray) -> np.ndarray:
-        """Cells the robot's centre may cross: free, and farther than its radius from anything blocked."""
-        r = max(1, int(math.ceil(self.radius / self.cell)))
-        blocked = ndimage.binary_dilation(state == BLOCKED, iterations=r)
+    @property
+    def _radius_cells(self) -> int:
+        return max(1, int(math.ceil(self.radius / self.cell)))
+
+    def _passable(self, state: np.ndarray, radius_cells: int | None = None) -> np.ndarray:
+        """Cells the robot's centre may cross: free, and farther than its radius (``radius_cells``) from anything
+        blocked; the cells it stood on."""
+        r = self._radius_cells if radius_cells is None else radius_cells
+        blocked = ndimage.binary_dilation(state == BLOCKED, iterations=r) if r > 0 else state == BLOCKED
         return ((state == FREE) & ~blocked) | self.stood
 
     def openings(self, strict: bool = True) -> list[Opening]:
@@ -225,15 +235,23 @@ class ExplorationMap:
             out.append(Opening(x, y, int(ii.size), branch))
         return out
 
-    def _costs(self, state: np.ndarray, radius_cells: int) -> np.ndarray:
-        """Step costs of a route: 1 on passable cells, more near anything not seen as floor (a route keeps to
-        the middle of a door and off walls it saw only edge-on), inf elsewhere."""
-        r = max(0, radius_cells)
-        blocked = ndimage.binary_dilation(state == BLOCKED, iterations=r) if r else state == BLOCKED
-        passable = ((state == FREE) & ~blocked) | self.stood
+    def _search(self, here: Point, radius_cells: int) -> tuple[MCP_Geometric, np.ndarray]:
+        """Route costs from ``here`` over the map (the MCP and its cumulative costs, in cells): 1 a step on
+        passable cells, more near anything not seen as floor (a route keeps to the middle of a door and off walls
+        seen only edge-on), none elsewhere."""
+        state = self.state()
         clearance = ndimage.distance_transform_edt(state == FREE) * self.cell
-        costs = 1.0 + 4.0 * np.clip((0.5 - clearance) / 0.5, 0.0, 1.0)
-        return np.where(passable, costs, np.inf)
+        costs = np.where(self._passable(state, radius_cells), 1.0 + 4.0 * np.clip((0.5 - clearance) / 0.5, 0.0, 1.0),
+                         np.inf)
+        start = self.cell_at(*here)
+        costs[start] = 1.0
+        mcp = MCP_Geometric(costs, fully_connected=True)
+        cum, _ = mcp.find_costs([start])
+        return mcp, cum
+
+    def _route(self, mcp: MCP_Geometric, cell: tuple[int, int]) -> list[Point]:
+        """The searched route to ``cell``, simplified to 10 cm, without its start."""
+        return simplify([self.centre_of(i, j) for i, j in mcp.traceback(cell)], 0.1)[1:]
 
     def next_opening(self, here: Point, branch_bonus_m: float) -> tuple[Opening, list[Point]] | None:
         """The opening with the cheapest route (minus ``branch_bonus_m`` for a branch) and that route (points,
@@ -249,43 +267,29 @@ class ExplorationMap:
     def _nearest(self, here: Point, branch_bonus_m: float, ops: list[Opening]) -> tuple[Opening, list[Point]] | None:
         if not ops:
             return None
-        state = self.state()
-        si, sj = (int(v) for v in self.cell_of(*here))
-        r = max(1, int(math.ceil(self.radius / self.cell)))
-        for radius_cells in (r, r - 1):
-            costs = self._costs(state, radius_cells)
-            costs[si, sj] = 1.0
-            mcp = MCP_Geometric(costs, fully_connected=True)
-            cum, _ = mcp.find_costs([(si, sj)])
+        for radius_cells in (self._radius_cells, self._radius_cells - 1):
+            mcp, cum = self._search(here, radius_cells)
             best, best_cost = None, math.inf
             for o in ops:
-                i, j = (int(v) for v in self.cell_of(o.x, o.y))
+                i, j = self.cell_at(o.x, o.y)
                 c = float(cum[i, j]) * self.cell - (branch_bonus_m if o.branch else 0.0)
                 if np.isfinite(cum[i, j]) and c < best_cost:
                     best, best_cost = o, c
             if best is not None:
-                cells = mcp.traceback(tuple(int(v) for v in self.cell_of(best.x, best.y)))
-                path = [self.centre_of(i, j) for i, j in cells]
-                return best, simplify(path, 0.1)[1:]
+                return best, self._route(mcp, self.cell_at(best.x, best.y))
         return None
 
     def route_to(self, here: Point, goal: Point, within_m: float = 1.0) -> list[Point] | None:
         """A route (simplified, without ``here``) to the reachable cell nearest ``goal`` and at most ``within_m``
         from it (the approach's way round what it bumped into); None when there is none."""
-        state = self.state()
-        si, sj = (int(v) for v in self.cell_of(*here))
-        costs = self._costs(state, max(1, int(math.ceil(self.radius / self.cell))))
-        costs[si, sj] = 1.0
-        mcp = MCP_Geometric(costs, fully_connected=True)
-        cum, _ = mcp.find_costs([(si, sj)])
-        reach = np.isfinite(cum)
-        ii, jj = np.nonzero(reach)
+        mcp, cum = self._search(here, self._radius_cells)
+        ii, jj = np.nonzero(np.isfinite(cum))
         if ii.size == 0:
             return None
         xs, ys = self.origin + (jj + 0.5) * self.cell, self.origin + (ii + 0.5) * self.cell
         d = np.hypot(xs - goal[0], ys - goal[1])
         k = int(np.argmin(d))
-        if d[k] > within_m or (int(ii[k]), int(jj[k])) == (si, sj):
+        cell = (int(ii[k]), int(jj[k]))
+        if d[k] > within_m or cell == self.cell_at(*here):
             return None
-        cells = mcp.traceback((int(ii[k]), int(jj[k])))
-        return simplify([self.centre_of(i, j) for i, j in cells], 0.1)[1:]
+        return self._route(mcp, cell)
