@@ -73,10 +73,9 @@ def start_pose(world: World, start: str, target: str, radius: float) -> Pose:
         centre, yaw = world.rooms[i].centre, 90.0 if world.room_side[i] > 0 else 270.0
     ring = sorted(((dx, dy) for dx in np.arange(-2.0, 2.01, 0.1) for dy in np.arange(-2.0, 2.01, 0.1)),
                   key=lambda d: (round(float(np.hypot(*d)), 6), d))
-    clear = 0.05
     for dx, dy in ring:
         x, y = float(centre[0] + dx), float(centre[1] + dy)
-        if world.region_of(x, y) is not None and not any(circle_hits(x, y, radius + clear, o) for o in obstacles):
+        if world.region_of(x, y) is not None and not any(circle_hits(x, y, radius + 0.05, o) for o in obstacles):
             return Pose(x, y, yaw)
     raise RuntimeError(f"nav: no free {start} start within 2 m of {centre} in plan {world.plan_seed}")
 

@@ -52,10 +52,6 @@ class ActuationNoise:
     forward_frac: float = 0.0
     seed: int = 0
 
-    @property
-    def off(self) -> bool:
-        return self.rotation_deg == 0 and self.forward_frac == 0
-
 
 @dataclass
 class Odometry:
