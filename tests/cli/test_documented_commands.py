@@ -59,9 +59,10 @@ SKIP: dict[str, str] = {
     r"engine\._target_=mypkg\.": "the extension example: mypkg.raycast is the reader's own module "
                                  "(tests/nav/test_toy_engine.py runs an engine like it)",
     r"^ulrzoo weights download": "downloads pretrained files: needs the network",
-    r"^ulrzoo nav evaluate '?ckpt=\$R/": "NAV.md's Table 9 measurements: the four simworld models at quick scale (20 CPU "
-                                        "minutes of training); README's `ulrzoo nav evaluate` line runs the command",
-    r"^ulrzoo report outputs/nav/table9$": "the report of those measurements (README's `ulrzoo report outputs/nav/eval` "
+    r"^ulrzoo nav evaluate '?ckpt=\$R/": "NAV.md's Table 9 measurements: the four simworld models of the nav recipe "
+                                        "(40 CPU minutes of training, 50 of evaluation); README's `ulrzoo nav "
+                                        "evaluate` line runs the command",
+    r"^ulrzoo report outputs/nav/table9-5h$": "the report of those measurements (README's `ulrzoo report outputs/nav/eval` "
                                            "runs the same report on a tiny evaluation)",
     r"^(\w+=\S+ )*ulrzoo bench scales=quick( segs=deeplab)?$": "the overhead table: 4 rounds of Lightning-vs-bare FJL "
         "training at batch 8 per backbone, ~4 CPU minutes for DeepLab alone even at steps=1; `ulrzoo bench "
@@ -412,7 +413,7 @@ def _run_folder(s: Session, value: str) -> str:
         return str(s.zoo_run(entry, extra))
     if value == "weights/ulr2ss.pt":   # the authors' model, converted (README): the tiny run has its interface
         return str(s.zoo_run("ours"))
-    m = re.fullmatch(r"outputs/runs/(\w+)-(\w+)/(quick|paper|medium)-seed0(?:/(.+))?", value)
+    m = re.fullmatch(r"outputs/runs/(\w+)-(\w+)/(quick|paper|medium|nav)-seed0(?:/(.+))?", value)
     if m:
         pipeline, seg, _, extra = m.groups()
         extra = extra.split(",") if extra else []

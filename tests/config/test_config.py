@@ -9,7 +9,7 @@ import pytest
 from omegaconf import OmegaConf
 
 from ulrzoo.config.compose import _for_seg, choices
-from ulrzoo.config.plan import PIPELINES, stage_overrides
+from ulrzoo.config.plan import PIPELINES, stage_key, stage_overrides
 from ulrzoo.config.validation import ConfigError, compose, validate
 from ulrzoo.inference.parts import instantiate_part as build
 
@@ -86,6 +86,20 @@ def test_quick_and_paper_differ_in_sizes_lengths_and_the_documented_recipe_only(
             quick[key].pop("max_epochs"), paper[key].pop("max_epochs")
         assert quick[key] == paper[key], key
     assert quick["sr"]["_target_"] == paper["sr"]["_target_"] and quick["seg"]["_target_"] == paper["seg"]["_target_"]
+
+
+def test_the_nav_recipe_is_quick_with_longer_joint_training_and_shares_the_cnn_stages():
+    """scale=nav (Table 9's recipe): quick's every value but its name and the joint epochs, so the stages (keyed
+    on their resolved config) are quick's own, reused from the cache."""
+    quick, nav = (OmegaConf.to_container(compose(["+pipeline=ours", "+seg=deeplab", *o]), resolve=True)
+                  for o in ([], ["scale=nav"]))
+    assert (quick["scale"].pop("name"), nav["scale"].pop("name")) == ("quick", "nav")
+    qe, ne = quick["scale"].pop("epochs"), nav["scale"].pop("epochs")
+    assert (qe.pop("joint"), ne.pop("joint")) == (2, 10) and qe == ne
+    assert quick["scale"] == nav["scale"] and quick["seg"] == nav["seg"] and quick["sr"] == nav["sr"]
+    stage = [o for o in stage_overrides([], "hr_seg") if not o.startswith("trainer.")]
+    keys = [stage_key(compose(["+seg=deeplab", "data=simworld", *stage, *o])) for o in ([], ["scale=nav"])]
+    assert keys[0] == keys[1]
 
 
 def test_hr_seg_epochs_may_differ_per_backbone():

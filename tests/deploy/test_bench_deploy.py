@@ -17,9 +17,10 @@ def _error_lines(text: str) -> list[str]:
 
 
 @pytest.mark.parametrize("args, message", [
-    (["scales=bogus"], "error: scales=bogus: unknown 'bogus'; give a comma-separated list from medium, paper, quick"),
-    (["--scales", "bogus"], "error: scales=bogus: unknown 'bogus'; give a comma-separated list from medium, paper, "
-                            "quick"),
+    (["scales=bogus"], "error: scales=bogus: unknown 'bogus'; give a comma-separated list from medium, nav, paper, "
+                       "quick"),
+    (["--scales", "bogus"], "error: scales=bogus: unknown 'bogus'; give a comma-separated list from medium, nav, "
+                            "paper, quick"),
     (["deploy=true", "archs=paper,native"], "error: archs=paper,native: unknown 'paper'; give a comma-separated list "
                                             "from paper-shaped, native"),
     (["threads=-1"], "error: threads=-1: give a whole number of at least 1"),
@@ -41,7 +42,7 @@ def test_the_random_weight_model_builds_at_every_scale(scale, arch):
     has not got) before any ckpt= was read. The deployed network needs no AFE: it is built without one."""
     cfg, model = bench.random_model(scale, arch)
     assert model.input_shape == (16, 16, 3) and model.outputs == ("labels", "logits")
-    assert int(cfg.scale.hr) == {"quick": 64, "medium": 128, "paper": 384}[scale]
+    assert int(cfg.scale.hr) == {"quick": 64, "nav": 64, "medium": 128, "paper": 384}[scale]
     if scale == "quick":   # the others are CPU-heavy: built, not run
         labels, logits = model(torch.zeros(1, 16, 16, 3, dtype=torch.uint8))
         assert labels.shape == (1, 64, 64) and logits.shape == (1, 14, 64, 64)

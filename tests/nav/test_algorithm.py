@@ -89,3 +89,84 @@ def test_pixel_offset_to_rotation_and_row_to_floor_distance():
     # the centre row looks 15 degrees down from 0.8 m: the floor there is 0.8 / tan(15 deg) away
     assert ground_distance(31.5, 64, 0.8, -15, 90) == pytest.approx(0.8 / math.tan(math.radians(15)))
     assert ground_distance(0, 64, 0.8, -15, 90) == math.inf          # the top row is above the horizon
+
+
+class _ScriptedRobot:
+    """A test double of SimRobot: moves exactly (or not at all, ``blocked``), sees nothing; only counts."""
+
+    radius = 0.2
+
+    def __init__(self, blocked: bool = False) -> None:
+        from ulrzoo.nav.robot import Odometry
+        self.odometry, self.blocked, self.x, self.yaw = Odometry(), blocked, 0.0, 0.0
+
+    def pose(self):
+        from ulrzoo.nav.engine import Pose
+        return Pose(self.x, 0.0, self.yaw)
+
+    def rotate(self, deg: float) -> None:
+        self.odometry.steps += 1
+        self.yaw = (self.yaw + deg) % 360
+
+    def forward(self, m: float) -> float:
+        self.odometry.steps += 1
+        moved = 0.0 if self.blocked else m
+        self.x += moved
+        return moved
+
+    def capture(self):
+        return type("Frame", (), {"lr": None})()
+
+    def truth(self):
+        return None
+
+
+class _ScriptedSegmenter:
+    """A test double of a segmenter: returns the given predictions in turn (the last one from then on)."""
+
+    size = 16
+
+    def __init__(self, preds) -> None:
+        from ulrzoo.data.classes import CLASS_NAMES
+        self.class_names, self.preds = CLASS_NAMES, list(preds)
+
+    def __call__(self, frame, robot):
+        pred = self.preds.pop(0) if len(self.preds) > 1 else self.preds[0]
+        return type("Seg", (), {"sr": None, "pred": pred, "seconds": 0.0})()
+
+
+def _approach(preds, confirm: bool, blocked: bool = False):
+    from ulrzoo.data.classes import CLASS_INDEX
+    from ulrzoo.nav.algorithm import Navigator
+    from ulrzoo.nav.config import load_nav_config
+    cfg = load_nav_config([f"algorithm.confirm_found={str(confirm).lower()}", "algorithm.max_align_rotations=3"])
+    robot = _ScriptedRobot(blocked)
+    chair = np.full((16, 16), CLASS_INDEX["chair"], np.int64)
+    nav = Navigator(robot, _ScriptedSegmenter([p(chair) for p in preds]), "chair", cfg.algorithm)
+    return nav.object_goal_navigation([(0.0, chair)]), robot
+
+
+def test_a_one_frame_claim_is_confirmed_by_one_more_step_before_found():
+    fluke, empty = (lambda c: c), (lambda c: np.zeros_like(c))
+    assert _approach([fluke, empty], confirm=False)[0] == "found"            # the paper's rule: one frame decides
+    outcome, robot = _approach([fluke, empty], confirm=True)
+    assert outcome == "lost" and robot.x == pytest.approx(0.2)               # the step's frame did not show it
+    outcome, robot = _approach([fluke, fluke], confirm=True)
+    assert outcome == "found" and robot.x == pytest.approx(0.2) and robot.odometry.steps == 1
+    outcome, robot = _approach([fluke, empty], confirm=True, blocked=True)
+    assert outcome == "found" and robot.x == 0.0                              # as close as it gets: the claim stands
+
+
+def test_a_target_seen_only_at_the_frames_edges_ends_the_approach_lost_not_at_the_budget():
+    """An occluded sliver at the left edge, then at the right, again and again: each turn towards it loses it.
+    The approach gives up after a full turn's rotations without a move forward."""
+    def left(c):
+        p = np.zeros_like(c)
+        p[8:, :1] = c[8:, :1]
+        return p
+
+    def right(c):
+        return left(c)[:, ::-1]
+
+    outcome, robot = _approach([left, right] * 100, confirm=True)
+    assert outcome == "lost" and robot.x == 0.0 and robot.odometry.steps == 3   # max_align_rotations=3, then give up

@@ -152,3 +152,16 @@ def test_a_house_without_the_target_ends_not_found_after_entering_every_room(thr
     assert r["stop_reason"] == "not found" and r["steps"] < three.algorithm.max_steps
     visited = {world.region_of(x, y) for x, y, _ in r["trajectory"]}
     assert set(range(len(world.rooms))) <= visited   # every room was entered before giving up
+
+
+def test_the_fixed_starts_stand_in_open_floor_in_the_targets_room():
+    from ulrzoo.nav.episode import START_CLEARANCE_M, start_pose
+    world = feasible_world(load_nav_config(), plan_seed=0).world   # the protocol house
+    for target in ("sofa", "chair", "table", "painting"):
+        room = next(p.room for p in world.pieces if p.cls == target)
+        for start in ("corridor", "room"):
+            p = start_pose(world, start, target, 0.2)
+            gap = min(math.hypot(max(o.x0 - p.x, 0.0, p.x - o.x1), max(o.y0 - p.y, 0.0, p.y - o.y1))
+                      for o in world.obstacles())
+            assert gap >= 0.2 + START_CLEARANCE_M - 1e-9
+            assert world.region_of(p.x, p.y) == (-1 if start == "corridor" else room)

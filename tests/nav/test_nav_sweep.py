@@ -24,12 +24,14 @@ def _sweep():
 
 def test_the_nav_sweep_trains_on_simworld_then_navigates_every_model_and_the_oracle(tmp_path, monkeypatch):
     cfg, sw = _sweep()
-    assert cfg.sweep.name == "nav" and sw.params == {"data": "simworld"}
-    assert sweeper.expand_jobs(sw.entries, [f"{k}={v}" for k, v in sw.params.items()])[0][-1] == "data=simworld"
+    assert cfg.sweep.name == "nav" and sw.params == {"data": "simworld", "scale": "nav"}
+    assert sweeper.expand_jobs(sw.entries, [f"{k}={v}" for k, v in sw.params.items()])[0][-2:] == ["data=simworld",
+                                                                                                  "scale=nav"]
     calls = []
     monkeypatch.setattr(sweeper.subprocess, "call", lambda cmd: calls.append(cmd[2:]) or 0)
     sw.run_nav([Path("runs/fjl"), Path("runs/ours")], tmp_path)
-    assert calls == [["ulrzoo", "nav", "evaluate", "ckpt=runs/fjl", "ckpt=runs/ours", "ckpt=oracle", f"out={tmp_path / 'nav'}"]]
+    assert calls == [["ulrzoo", "nav", "evaluate", "ckpt=runs/fjl", "ckpt=runs/ours", "ckpt=oracle", f"out={tmp_path / 'nav'}",
+                      "model.backend=onnx", "protocol.houses=5"]]
     monkeypatch.setattr(sweeper.subprocess, "call", lambda cmd: 1)
     with pytest.raises(sweeper.NavStepError, match="nav sweep step failed: ulrzoo nav evaluate"):
         sw.run_nav([Path("runs/fjl")], tmp_path)

@@ -67,6 +67,11 @@ def test_table9_says_how_many_trials_ran_and_of_which_protocol(tmp_path):
     (tmp_path / "ours" / "results.json").write_text(json.dumps(full))
     [table] = nav_tables([tmp_path / "ours"])
     assert "success rate over 40 trials (4 targets x 2 starts x 5 repeats). Paper:" in table.caption
+    full["nav"]["protocol"] = {**cut["nav"]["protocol"], "houses": 5}
+    full["summary"]["trials"] = 200
+    (tmp_path / "ours" / "results.json").write_text(json.dumps(full))
+    [table] = nav_tables([tmp_path / "ours"])
+    assert "over 200 trials (5 houses x 4 targets x 2 starts x 5 repeats); the paper: 40 trials" in table.caption
 
 
 def test_table9_tests_the_papers_pairs_on_the_same_trials(tmp_path):

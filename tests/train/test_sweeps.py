@@ -204,7 +204,7 @@ def test_the_nav_and_privacy_steps_get_the_jobs_run_folders(tmp_path, tiny):
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     [sweep_dir] = (tmp_path / "out" / "sweeps" / "nav").iterdir()
-    [job] = [p.parent for p in (sweep_dir / "pp-deep-quick-seed0").glob("**/results.json")]
+    [job] = [p.parent for p in (sweep_dir / "pp-deep-nav-seed0").glob("**/results.json")]
     assert json.loads((job / "results.json").read_text())["run"]["dir"] == str(job)
     privacy, nav = json.loads(calls.read_text())
     assert privacy[:2] == ["ulrzoo", "privacy"] and nav[:3] == ["ulrzoo", "nav", "evaluate"]

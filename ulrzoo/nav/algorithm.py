@@ -312,32 +312,37 @@ class Navigator:
         is on the centreline, move forward, until it covers the stop fraction. A bump steps aside (alternating
         sides) and re-aligns; when bumps stop gaining coverage (``stale_bumps`` running), the robot takes the
         map's route round (:meth:`_go_round`), else backs off and comes from another side (``reposition_m``).
-        -> "found", "lost" (a full turn without the target) or "blocked" (``max_bumps`` bumps)."""
+        -> "found", "lost" (``max_align_rotations`` rotations without a move forward) or "blocked"
+        (``max_bumps`` bumps)."""
         self.approached_from.append(self._here())
         heading, _ = max(frames, key=lambda hp: class_fraction(hp[1], self.target))
         self._turn_to(heading)
         step, tol = float(self.cfg["align_step_deg"]), float(self.cfg["align_tolerance"])
-        lost = bumps = stale = 0
+        turns = bumps = stale = 0   # turns: rotations since the last move forward
         best = 0.0
         turn = step          # the way to search when the target leaves the view: where it was last seen
         while True:
             pred = self.look("approach")
             cover = class_fraction(pred, self.target)
             if cover >= float(self.cfg["stop_fraction"]):
-                return "found"
+                if not self.cfg["confirm_found"] or self._confirmed():
+                    return "found"
+                turns = 0   # the confirming step moved forward
+                continue
             centre = target_centre(pred, self.target)
-            if centre is None:
-                lost += 1
-                if lost > int(self.cfg["max_align_rotations"]):
+            if centre is not None and is_aligned(centre[0], pred.shape[1], tol):
+                if self._forward(float(self.cfg["approach_m"])) >= 1e-3:
+                    turns = 0
+                    continue
+            else:
+                # A full turn's rotations with no move forward give up: the target gone from view, or one seen
+                # only at the frame's edge (an occluded sliver) that each turn towards it loses again.
+                turns += 1
+                if turns > int(self.cfg["max_align_rotations"]):
                     return "lost"
+                if centre is not None:
+                    turn = -step if alignment_offset(centre[0], pred.shape[1]) > 0 else step
                 self._rotate(turn)
-                continue
-            lost = 0
-            if not is_aligned(centre[0], pred.shape[1], tol):
-                turn = -step if alignment_offset(centre[0], pred.shape[1]) > 0 else step
-                self._rotate(turn)
-                continue
-            if self._forward(float(self.cfg["approach_m"])) >= 1e-3:
                 continue
             # a bump (added: the paper's robot had bumpers)
             bumps += 1
@@ -354,6 +359,14 @@ class Navigator:
                 self._rotate(side * float(self.cfg["sidestep_deg"]))
                 self._forward(float(self.cfg["sidestep_m"]))
                 self._rotate(-side * float(self.cfg["sidestep_deg"]))
+
+    def _confirmed(self) -> bool:
+        """The stop fraction was reached: one more ``approach_m`` forward and a fresh frame must show it too (ours).
+        A 16x16 segmenter overstates a blob seen from afar, and one frame's claim ends the episode; a blocked step
+        means the robot is as close as it can get, and the claim stands."""
+        if self._forward(float(self.cfg["approach_m"])) < 1e-3:
+            return True
+        return class_fraction(self.look("approach"), self.target) >= float(self.cfg["stop_fraction"])
 
     def _go_round(self, pred: np.ndarray) -> bool:
         """Bumping gains nothing: take the map's route to where the floor ends under the target (the floor

@@ -49,7 +49,8 @@ _ANGLE = number(0.0, 180.0, low_open=True, high_open=True)
 NAV_RULES: tuple[tuple[str, Rule], ...] = (
     ("algorithm.recovery_frames", integer(1)), ("algorithm.align_step_deg", number(0.0, 360.0, low_open=True)),
     ("algorithm.align_tolerance", number(0.0, 1.0)), ("algorithm.approach_m", _POSITIVE),
-    ("algorithm.stop_fraction", number(0.0, 1.0, low_open=True)), ("algorithm.min_target_pixels", number(0.0, 1.0)),
+    ("algorithm.stop_fraction", number(0.0, 1.0, low_open=True)), ("algorithm.confirm_found", BOOLEAN),
+    ("algorithm.min_target_pixels", number(0.0, 1.0)),
     ("algorithm.waypoint_interval_px", _POSITIVE), ("algorithm.branch_px", _POSITIVE),
     ("algorithm.reference_size", integer(1)), ("algorithm.floor_move_m", _POSITIVE),
     ("algorithm.max_floor_moves", integer(1)), ("algorithm.explore_m", _POSITIVE), ("algorithm.novelty_m", number(0.0)),

@@ -38,6 +38,10 @@ from ulrzoo.nav.scoring import (
 from ulrzoo.nav.world import TARGET_CLASSES, World
 
 STARTS = ("corridor", "room")
+# A fixed start stands in open floor, as an experimenter would place the robot: this much clear of walls and
+# furniture besides its radius (ours). At 0.05 m the room start of a room with a table in its middle touched the
+# table, which the camera then saw edge-on.
+START_CLEARANCE_M = 0.5
 
 
 @dataclass
@@ -50,11 +54,11 @@ class Episode:
 
 
 def start_pose(world: World, start: str, target: str, radius: float) -> Pose:
-    """The protocol's fixed starts (the paper's: one in the corridor, one inside the room): ``corridor`` is
-    0.6 m into the corridor from its x = 0 end, facing along it; ``room`` is the free point nearest the middle of
-    the room that holds the first instance of ``target`` (each target's own room), facing away from its door.
-    ``X,Y,YAW`` gives one explicitly (checked: never inside a wall or furniture). A house without the target
-    starts ``room`` in its first room."""
+    """The protocol's fixed starts (the paper's: one in the corridor, one inside the room): ``corridor`` near
+    the corridor's x = 0 end (0.6 m in), facing along it; ``room`` near the middle of the room that holds the
+    first instance of ``target`` (each target's own room), facing away from its door. Each is the free point
+    nearest there with ``START_CLEARANCE_M`` of open floor round the robot. ``X,Y,YAW`` gives one explicitly
+    (checked: never inside a wall or furniture). A house without the target starts ``room`` in its first room."""
     if start not in STARTS:
         try:
             x, y, yaw = (float(v) for v in start.split(","))
@@ -75,7 +79,7 @@ def start_pose(world: World, start: str, target: str, radius: float) -> Pose:
                   key=lambda d: (round(float(np.hypot(*d)), 6), d))
     for dx, dy in ring:
         x, y = float(centre[0] + dx), float(centre[1] + dy)
-        if world.region_of(x, y) is not None and not any(circle_hits(x, y, radius + 0.05, o) for o in obstacles):
+        if world.region_of(x, y) is not None and not any(circle_hits(x, y, radius + START_CLEARANCE_M, o) for o in obstacles):
             return Pose(x, y, yaw)
     raise RuntimeError(f"nav: no free {start} start within 2 m of {centre} in plan {world.plan_seed}")
 

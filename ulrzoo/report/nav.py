@@ -69,16 +69,19 @@ def _trials(r: dict) -> int:
 
 
 def _protocol_text(r: dict) -> str:
-    """How many trials an evaluation ran, of which protocol: ``8 trials (4 targets x 2 starts x 1 repeat)``, or
-    ``1 of 40 trials (...)`` when fewer ran than its protocol holds."""
+    """How many trials an evaluation ran, of which protocol: ``8 trials (4 targets x 2 starts x 1 repeat)``,
+    ``200 trials (5 houses x 4 targets x 2 starts x 5 repeats)``, or ``1 of 40 trials (...)`` when fewer ran than
+    its protocol holds."""
     n, p = _trials(r), r["nav"].get("protocol")
     try:
-        shape = (len(p["targets"]), len(p["starts"]), int(p["repeats"]))
-    except (KeyError, TypeError, ValueError):
+        shape = (int(p.get("houses", 1)), len(p["targets"]), len(p["starts"]), int(p["repeats"]))
+    except (AttributeError, KeyError, TypeError, ValueError):
         return _count(n, "trial")   # an evaluation that records no protocol
-    planned = shape[0] * shape[1] * shape[2]
+    planned = shape[0] * shape[1] * shape[2] * shape[3]
     done = _count(n, "trial") if n == planned else f"{n} of {_count(planned, 'trial')}"
-    return f"{done} ({_count(shape[0], 'target')} x {_count(shape[1], 'start')} x {_count(shape[2], 'repeat')})"
+    houses = f"{_count(shape[0], 'house')} x " if shape[0] > 1 else ""
+    return (f"{done} ({houses}{_count(shape[1], 'target')} x {_count(shape[2], 'start')} x "
+            f"{_count(shape[3], 'repeat')})")
 
 
 def is_nav_results(raw) -> bool:

@@ -12,6 +12,7 @@ algorithm:
   align_tolerance: 0.1         # ... until the target's centre is within this fraction of the width of the centreline
   approach_m: 0.20             # then move 20 cm
   stop_fraction: 0.40          # until the target covers >= 40% of the image (also the success criterion)
+  confirm_found: true          # "found" only if one more approach step still shows the stop fraction (ours; false: the paper's one frame)
   min_target_pixels: 0.005     # a class "is in S" when it covers at least this fraction of a recovery frame
   waypoint_interval_px: 35     # FloorBasedNavigation: waypoints every N rows of the centreline (at 384)
   branch_px: 35                # a branch: floor deviating from its fitted boundary line by more than 35 px (at 384)
@@ -29,7 +30,7 @@ algorithm:
   recovery: new_place          # new_place: a recovery turn at each new place; every_move: after every MoveTo (the paper, literally)
   hfov_deg: 90                 # horizontal field of view: pixel offset -> rotation
   max_steps: 300               # the step budget (one step = one rotate or forward command) (ours)
-  max_align_rotations: 36      # a full turn without the target gives the approach up
+  max_align_rotations: 36      # a full turn's rotations without a move forward give the approach up
   max_bumps: 8                 # bumps during one approach before it is given up ("blocked") (ours)
   stale_bumps: 2               # bumps running without a coverage gain: back off and come from another side (ours)
   reposition_m: 0.6            # how far it backs off, then moves sideways (ours)
