@@ -97,7 +97,7 @@ def test_the_nav_recipe_is_quick_with_longer_joint_training_and_shares_the_cnn_s
     qe, ne = quick["scale"].pop("epochs"), nav["scale"].pop("epochs")
     assert (qe.pop("joint"), ne.pop("joint")) == (2, 10) and qe == ne
     assert quick["scale"] == nav["scale"] and quick["seg"] == nav["seg"] and quick["sr"] == nav["sr"]
-    stage = [o for o in stage_overrides([], "hr_seg") if not o.startswith("trainer.")]
+    stage = stage_overrides([], "hr_seg")
     keys = [stage_key(compose(["+seg=deeplab", "data=simworld", *stage, *o])) for o in ([], ["scale=nav"])]
     assert keys[0] == keys[1]
 

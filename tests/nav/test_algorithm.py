@@ -7,7 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from ulrzoo.data.classes import CLASS_INDEX, CLASS_NAMES
 from ulrzoo.nav.algorithm import (
+    Navigator,
     alignment_offset,
     class_fraction,
     detect_branches,
@@ -20,6 +22,9 @@ from ulrzoo.nav.algorithm import (
     sample_waypoints,
     target_centre,
 )
+from ulrzoo.nav.config import load_nav_config
+from ulrzoo.nav.engine import Pose
+from ulrzoo.nav.robot import Odometry
 
 
 def trapezoid(h=40, w=40):
@@ -97,11 +102,9 @@ class _ScriptedRobot:
     radius = 0.2
 
     def __init__(self, blocked: bool = False) -> None:
-        from ulrzoo.nav.robot import Odometry
         self.odometry, self.blocked, self.x, self.yaw = Odometry(), blocked, 0.0, 0.0
 
     def pose(self):
-        from ulrzoo.nav.engine import Pose
         return Pose(self.x, 0.0, self.yaw)
 
     def rotate(self, deg: float) -> None:
@@ -127,7 +130,6 @@ class _ScriptedSegmenter:
     size = 16
 
     def __init__(self, preds) -> None:
-        from ulrzoo.data.classes import CLASS_NAMES
         self.class_names, self.preds = CLASS_NAMES, list(preds)
 
     def __call__(self, frame, robot):
@@ -136,9 +138,6 @@ class _ScriptedSegmenter:
 
 
 def _approach(preds, confirm: bool, blocked: bool = False):
-    from ulrzoo.data.classes import CLASS_INDEX
-    from ulrzoo.nav.algorithm import Navigator
-    from ulrzoo.nav.config import load_nav_config
     cfg = load_nav_config([f"algorithm.confirm_found={str(confirm).lower()}", "algorithm.max_align_rotations=3"])
     robot = _ScriptedRobot(blocked)
     chair = np.full((16, 16), CLASS_INDEX["chair"], np.int64)

@@ -9,7 +9,7 @@ import pytest
 
 from ulrzoo.nav.config import load_nav_config
 from ulrzoo.nav.engine import Camera, Pose
-from ulrzoo.nav.episode import run_episode
+from ulrzoo.nav.episode import START_CLEARANCE_M, run_episode, start_pose
 from ulrzoo.nav.exploration import ExplorationMap, floor_offsets, simplify
 from ulrzoo.nav.feasibility import feasible_world, world_piece_height
 from ulrzoo.nav.scoring import distance_to_instances, soft_spl
@@ -155,7 +155,6 @@ def test_a_house_without_the_target_ends_not_found_after_entering_every_room(thr
 
 
 def test_the_fixed_starts_stand_in_open_floor_in_the_targets_room():
-    from ulrzoo.nav.episode import START_CLEARANCE_M, start_pose
     world = feasible_world(load_nav_config(), plan_seed=0).world   # the protocol house
     for target in ("sofa", "chair", "table", "painting"):
         room = next(p.room for p in world.pieces if p.cls == target)
