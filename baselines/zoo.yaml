@@ -291,3 +291,12 @@ entries:
     overrides: [+pipeline=ours, +seg=deeplab, sr=rrdb_native]
     tables: [ours]
     paper: {}
+  # The same native network distilled from the trained paper-shaped Ours (issue #27): the ours_teacher stage (Ours
+  # with sr=rrdb, trained once per data/scale/seed in the stage cache) gives its HR logits, and the student adds
+  # the KL term to ours' losses (pipeline.weights.kd, pipeline.kd_temperature; conf/pipeline/ours_distilled.yaml).
+  # The teacher's training time is a stage's: results.json's wall_seconds.stages counts it when it was trained.
+  - name: ours-distilled
+    label: Ours native-16 distilled (not in paper)
+    overrides: [+pipeline=ours_distilled, +seg=deeplab, sr=rrdb_native]
+    tables: [ours]
+    paper: {}

@@ -33,7 +33,7 @@ def test_key_depends_on_what_the_stage_uses_only():
 
 
 def _fake_train(log: Path):
-    def train(cfg, stage_dir: Path) -> dict:
+    def train(cfg, stage_dir: Path, overrides=()) -> dict:
         with open(log, "a") as f:
             f.write(f"{cfg.pipeline.name}\n")
         time.sleep(1.0)  # long enough for the other process to hit the lock

@@ -344,7 +344,7 @@ def test_cli_write_failing_in_the_cache_later_names_the_setting(other_user, tiny
 # ---- the stage folder: validated before it exists, removed when it holds nothing to resume --------------------
 
 def _failing_train(checkpoint: bool):
-    def train(cfg, stage_dir: Path) -> dict:
+    def train(cfg, stage_dir: Path, overrides=()) -> dict:
         stage_dir.mkdir(parents=True)
         (stage_dir / "config.yaml").write_text("{}")
         if checkpoint:
@@ -366,7 +366,7 @@ def test_stage_failing_before_a_checkpoint_is_removed_one_with_a_checkpoint_kept
 
 
 def test_stage_config_is_validated_before_its_folder_is_made(tmp_path):
-    def never(cfg, stage_dir):
+    def never(cfg, stage_dir, overrides=()):
         raise AssertionError("must not train")
 
     with pytest.raises(ConfigError, match=r"^optim\.lr=-1: must be a number > 0"):

@@ -17,24 +17,25 @@ from ulrzoo.config.plan import PIPELINES
 from ulrzoo.train.losses import NonFiniteLossError, check_finite, combine
 from ulrzoo.train.run import build_module
 
-from helpers.stages import FRESH_AFE
+from helpers.stages import FRESH_AFE, fresh_teacher
 
 SEGS = tuple(choices("seg"))  # every backbone in conf/seg/
 
 EXPECTED_TERMS = {
     "pp": {"ce"}, "sr_pp": {"ce"}, "mmt_sr": {"ce"}, "mmt_seg": {"ce"},
-    "fjl": {"ce", "l2", "fea", "adv"}, "ours": {"ce", "l2", "fea", "adv"},
+    "fjl": {"ce", "l2", "fea", "adv"}, "ours": {"ce", "l2", "fea", "adv"}, "ours_distilled": {"ce", "l2", "fea", "adv", "kd"},
     "hr_seg": {"ce"}, "sr_pretrain": {"l1", "percep", "adv"},
 }
 
 
 STAGE_FED = {"pp": ("seg",), "sr_pp": ("sr", "seg"), "mmt_sr": ("sr", "seg"), "mmt_seg": ("sr", "seg"),
-             "fjl": ("sr", "seg"), "ours": ("sr", "seg"), "hr_seg": (), "sr_pretrain": ()}
+             "fjl": ("sr", "seg"), "ours": ("sr", "seg"), "ours_distilled": ("sr", "seg"), "hr_seg": (), "sr_pretrain": ()}
 
 
 def _no_stage(pipeline: str) -> list[str]:
-    """Build the parts a pipeline would take from its stages fresh instead (ours' AFE too: afe=timm)."""
-    return [f"pipeline.{part}_from=init" for part in STAGE_FED[pipeline]] + ([FRESH_AFE] if pipeline == "ours" else [])
+    """Build the parts a pipeline would take from its stages fresh instead (ours' AFE too: afe=timm; the
+    distilled run's teacher: ``fresh_teacher``)."""
+    return [f"pipeline.{part}_from=init" for part in STAGE_FED[pipeline]] + ([FRESH_AFE] if pipeline.startswith("ours") else [])
 
 
 def _snapshot(module: torch.nn.Module | None) -> dict:
@@ -52,9 +53,9 @@ def _changed(before: dict, module: torch.nn.Module | None) -> bool:
 @pytest.mark.parametrize("seg", SEGS)
 @pytest.mark.parametrize("pipeline", PIPELINES + ("hr_seg", "sr_pretrain"))
 def test_one_step_and_test_pass(pipeline, seg, batch_size, tmp_path, tiny_cfg):
-    cfg, _ = tiny_cfg(pipeline, seg, tmp_path, *_no_stage(pipeline), batch_size=batch_size)
+    cfg, overrides = tiny_cfg(pipeline, seg, tmp_path, *_no_stage(pipeline), batch_size=batch_size)
     L.seed_everything(0)
-    module = build_module(cfg, stages={})
+    module = build_module(cfg, stages=fresh_teacher(cfg, overrides, tmp_path))
     datamodule = instantiate(cfg.data)
     batch = next(iter((datamodule.setup("fit"), datamodule.train_dataloader())[1]))
 
@@ -62,7 +63,7 @@ def test_one_step_and_test_pass(pipeline, seg, batch_size, tmp_path, tiny_cfg):
     assert set(terms) == EXPECTED_TERMS[pipeline]
     assert all(torch.isfinite(t) for t in terms.values())
     if module.disc is not None:  # SAD sees image + C class maps, the RGB discriminator the image only
-        assert module.disc.num_classes == (cfg.num_classes if pipeline == "ours" else 0)
+        assert module.disc.num_classes == (cfg.num_classes if pipeline.startswith("ours") else 0)
 
     before = {n: _snapshot(getattr(module, n)) for n in ("sr", "seg", "disc")}
     trainer = L.Trainer(fast_dev_run=1, accelerator="cpu", logger=False, enable_progress_bar=False,

@@ -30,6 +30,8 @@ SWEEPS = {  # the entries each sweep runs, as the brief and the paper's tables d
     "boundary": ["ours", "ours-boundary", "ours-df", "ours-boundary-df"],
     "privacy": ["ours-8", "ours", "ours-32"],
     "nav": ["fjl-deep", "mmtseg-df", "ours", "pp384-sam"],
+    "claims": ["ours", "fjl-deep", "ours-wo-sad", "ours-wo-afe"],
+    "distill": ["ours", "ours-native", "ours-distilled"],
     "sam_heads": [n for row in ("pp384-sam", "pp-sam", "srpp-sam", "mmtsr-sam", "mmtseg-sam", "fjl-sam")
                   for n in (row, f"{row}-dec")],
 }
@@ -245,3 +247,16 @@ def test_failed_jobs_end_the_sweep_in_one_line_or_their_traceback(capsys):
     crash = job(["seed=2"], RuntimeError("a bug"), JobStatus.FAILED)
     with pytest.raises(RuntimeError, match="a bug"):   # not one of the one-line kinds: its traceback stays
         check_jobs([bad, crash])
+
+
+def test_the_claims_and_distill_sweeps_carry_their_seeds_and_scale():
+    from ulrzoo.report.claims import MAX_SEEDS, seeds_needed
+
+    claims = _compose(["+sweep=claims"]).hydra.sweeper.params
+    # every seed the power computation asks for, up to the cap: Ours vs Ours w/o SAD's 3-seed spread (.0139)
+    # needs more than the cap, so the sweep runs the cap
+    assert seeds_needed(0.0139) > MAX_SEEDS and claims.seed == ",".join(map(str, range(MAX_SEEDS)))
+    distill = _compose(["+sweep=distill"]).hydra.sweeper.params
+    assert distill.scale == "medium" and distill.seed == "0,1,2"
+    # one seed from the command line replaces the sweep's list (the way to run the claims a seed at a time)
+    assert expand_jobs(SWEEPS["claims"], [f"seed={claims.seed}", "seed=3"])[0][-1] == "seed=3"

@@ -11,6 +11,9 @@ Weights are random (timing does not depend on them); nothing is downloaded. Inst
   deploy=true      every backend x precision at batch 1 (ms/frame, frames/s, GFLOP, ratio to eager fp32):
                    ulrzoo bench deploy=true ckpt=RUN threads=1 out=DIR scales=quick
   where=true       where a Lightning training step's time goes (cProfile, by package)
+  gpu=true         the GPU check (ulrzoo.cli.bench_gpu): paper-scale Ours and the native model at fp32 / bf16,
+                   one training step of Ours with its peak memory, Table 3's GPU-hours, the CUDA forward test;
+                   device=cpu scale=quick checks its structure on a CPU
   `ulrzoo bench loader root=DIR ...`: how fast the training loader feeds a prepared cache (its own --help).
 """
 
@@ -79,18 +82,24 @@ class _StepTimer(L.Callback):
         self.times.append(time.perf_counter() - self._t)
 
 
-def _module(pipeline: str, seg: str, scale: str):
+def training_module(pipeline: str, seg: str, scale: str, *extra: str):
+    """(config, ULRPipeline) with the generator and the segmenter built fresh instead of from their stages."""
     cfg = compose([f"+pipeline={pipeline}", f"+seg={seg}", f"scale={scale}", "pipeline.sr_from=init",
-                   "pipeline.seg_from=init", "logger.wandb.enabled=false"])
+                   "pipeline.seg_from=init", "logger.wandb.enabled=false", *extra])
     return cfg, build_module(cfg, stages={})
 
 
-def _sample(cfg) -> dict:
+def training_sample(cfg) -> dict:
     hr_size, lr_size = int(cfg.scale.hr), int(cfg.degrade.lr_size)
     g = torch.Generator().manual_seed(0)
     hr = torch.rand(3, hr_size, hr_size, generator=g)
     return {"hr": hr, "lr": resize(hr, lr_size, "bicubic").clamp(0, 1),
             "label": torch.randint(0, int(cfg.num_classes), (hr_size, hr_size), generator=g), "name": "bench"}
+
+
+def stacked(sample: dict, batch_size: int) -> dict:
+    """A batch of ``batch_size`` copies of one sample, as the loader would collate it."""
+    return {k: (torch.stack([v] * batch_size) if torch.is_tensor(v) else [v] * batch_size) for k, v in sample.items()}
 
 
 def bare_step(module, batch: dict, opt_g, opt_d) -> None:
@@ -127,9 +136,9 @@ def _trainer(steps: int, callbacks: list) -> L.Trainer:
 def measure(pipeline: str, seg: str, scale: str, batch_size: int, steps: int, warmup: int, repeats: int,
             rounds: int = 2) -> dict:
     torch.manual_seed(0)
-    cfg, module = _module(pipeline, seg, scale)
-    sample = _sample(cfg)
-    batch = {k: (torch.stack([v] * batch_size) if torch.is_tensor(v) else [v] * batch_size) for k, v in sample.items()}
+    cfg, module = training_module(pipeline, seg, scale)
+    sample = training_sample(cfg)
+    batch = stacked(sample, batch_size)
 
     module.eval()
     lr1 = batch["lr"][:1]
@@ -177,8 +186,8 @@ def where_time_goes(pipeline: str, seg: str, scale: str, batch_size: int, steps:
     backward, optimizer) and in the rest, from cProfile over `steps` steps after one warm-up step. Profiling
     adds a little to every Python call, so these Python figures are upper bounds."""
     torch.manual_seed(0)
-    cfg, module = _module(pipeline, seg, scale)
-    loader = DataLoader(_Repeat(_sample(cfg), batch_size * (steps + 1)), batch_size=batch_size)
+    cfg, module = training_module(pipeline, seg, scale)
+    loader = DataLoader(_Repeat(training_sample(cfg), batch_size * (steps + 1)), batch_size=batch_size)
     module.train()
     profiler = cProfile.Profile()
 
@@ -391,7 +400,7 @@ ARGS = KeyValueArgs(
     optional={"scales": ("quick,paper", "comma-separated scales"),
               "segs": ("deeplab,sam", "comma-separated backbones"),
               "pipeline": ("fjl", "the pipeline timed"),
-              "steps": (None, "timed training steps (default: 10 quick, 2 paper)"),
+              "steps": (None, "timed training steps (default: 10 quick, 2 paper; gpu: 5)"),
               "paper_batch": (2, "batch at paper scale (the paper trains at 16)"),
               "backbones": (False, "instead: each segmentation backbone at paper scale (params, CPU forward at 384x384)"),
               "sam_ratios": (False, "instead: SAM vit_b/l/h at 384 and vit_b at 1024 internally against DeepLab"),
@@ -402,16 +411,26 @@ ARGS = KeyValueArgs(
                            "mIoU and mIoU change on its test split"),
               "archs": (",".join(DEPLOY_ARCHS), f"deploy: random-weight architectures at each of scales "
                                                 f"({', '.join(DEPLOY_ARCHS)})"),
-              "out": (None, "deploy: write OUT/results.json (ulrzoo report reads it)"),
-              "repeats": (None, "deploy: timed frames (default: 20 quick, 3 paper)"),
-              "where": (False, "instead: where a Lightning training step's time goes (cProfile, by package), per segs")},
+              "out": (None, "deploy: write OUT/results.json (ulrzoo report reads it); gpu: OUT/gpu.json"),
+              "repeats": (None, "deploy: timed frames (default: 20 quick, 3 paper); gpu: per model and precision "
+                                "(default 20)"),
+              "where": (False, "instead: where a Lightning training step's time goes (cProfile, by package), per segs"),
+              "gpu": (False, "instead: the GPU check (inference fp32/bf16, a training step, Table 3's GPU-hours, "
+                             "the CUDA forward test)"),
+              "device": ("cuda", "gpu: the device timed (cpu: the same code on the CPU, to check its structure)"),
+              "scale": ("paper", "gpu: the scale of the models timed"),
+              "warmup": (None, "gpu: untimed calls before each timing (default 3)"),
+              "budget_s": (480, "gpu: seconds for the whole check; a part that would start later is skipped")},
     types={"steps": int, "paper_batch": int, "rounds": int, "threads": int, "repeats": int, "backbones": boolean,
-           "sam_ratios": boolean, "deploy": boolean, "where": boolean},
+           "sam_ratios": boolean, "deploy": boolean, "where": boolean, "gpu": boolean, "warmup": int,
+           "budget_s": float},
+    choices={"device": ("cuda", "cpu"), "scale": tuple(choices("scale"))},
     repeat=("ckpt",), overrides=False, doc=__doc__.split("\n", 2)[2],
     old_flags={"--scales": "scales", "--segs": "segs", "--pipeline": "pipeline", "--steps": "steps",
                "--paper-batch": "paper_batch", "--backbones": "backbones=true", "--sam-ratios": "sam_ratios=true",
                "--rounds": "rounds", "--deploy": "deploy=true", "--threads": "threads", "--ckpt": "ckpt",
-               "--archs": "archs", "--out": "out", "--repeats": "repeats", "--where": "where=true"})
+               "--archs": "archs", "--out": "out", "--repeats": "repeats", "--where": "where=true",
+               "--gpu": "gpu=true"})
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -437,19 +456,35 @@ def check_settings(args) -> None:
         value = getattr(args, key)
         if value is not None and value < 1:
             raise ConfigError(f"{key}={value}: give a whole number of at least 1")
+    if args.warmup is not None and args.warmup < 0:
+        raise ConfigError(f"warmup={args.warmup}: give a whole number of at least 0")
+    if args.budget_s < 0:
+        raise ConfigError(f"budget_s={args.budget_s:g}: give a number of seconds of at least 0")
+    if args.gpu and args.device == "cuda" and not torch.cuda.is_available():
+        raise ConfigError("device=cuda: no CUDA device is visible (torch.cuda.is_available() is false); run this on "
+                          "a GPU machine, or give device=cpu to check the command's structure on this CPU")
     for ckpt in args.ckpt:
         if not Path(ckpt).exists():
             raise ConfigError(f"ckpt={ckpt}: no such run folder or model file (a run folder, its weights.pt, or a "
                               "converted authors' checkpoint)")
-    if args.deploy and args.out:
+    if (args.deploy or args.gpu) and args.out:
         why = unwritable(args.out)
         if why:
             raise ConfigError(f"out={args.out}: cannot write there ({why}); choose another out= or make it writable")
 
 
+def _command(argv: list[str]) -> str:
+    """The command line as key=value arguments (old flags translated), for the results files."""
+    return "ulrzoo bench " + shlex.join(translate_old_flags(argv, ARGS.old_flags, warn=False))
+
+
 def _bench(args, argv: list[str]) -> int:
     check_settings(args)
     warnings.filterwarnings("ignore")
+    if args.gpu:
+        from ulrzoo.cli import bench_gpu  # imported here: it builds on this module's helpers
+
+        return bench_gpu.run(args, _command(argv))
     if args.deploy:
         torch.set_num_threads(args.threads)
     print(f"ulrzoo bench · torch {torch.__version__} · {torch.get_num_threads()} threads · {os.cpu_count()} cores · "
@@ -472,8 +507,7 @@ def _bench(args, argv: list[str]) -> int:
                       f"{miou:>8}{change:>13}", flush=True)
                 rows.append(r)
         if args.out:
-            command = "ulrzoo bench " + shlex.join(translate_old_flags(argv, ARGS.old_flags, warn=False))
-            print(f"results: {write_deploy_results(args.out, rows, command)}")
+            print(f"results: {write_deploy_results(args.out, rows, _command(argv))}")
         return 0
     if args.sam_ratios:
         print(f"{'seg (paper scale, 384 input)':<28}{'params M':>10}{'trainable M':>13}{'GFLOP':>9}"

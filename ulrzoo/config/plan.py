@@ -36,11 +36,24 @@ from ulrzoo.config.identity import (  # noqa: F401  (re-exported: the plan holds
 from ulrzoo.core.errors import ConfigError
 
 
+def _recipe_file(name: str):
+    """The ``pipeline`` node of conf/pipeline/<name>.yaml, over those of the recipes its defaults list names
+    (ours_distilled is ours plus its own keys), as Hydra merges them."""
+    raw = OmegaConf.load(CONF_DIR / "pipeline" / f"{name}.yaml")
+    assert isinstance(raw, DictConfig), name
+    defaults = raw.get("defaults", [])
+    bases = [d for d in defaults if isinstance(d, str) and (CONF_DIR / "pipeline" / f"{d}.yaml").is_file()]
+    return OmegaConf.merge(*(_recipe_file(b) for b in bases), raw.pipeline)
+
+
+# Every recipe in conf/pipeline/ (a new pipeline type is one file there).
+_RECIPE_FILES = {f.stem: _recipe_file(f.stem) for f in sorted((CONF_DIR / "pipeline").glob("*.yaml"))}
+
+
 def _recipes() -> tuple[tuple[str, ...], tuple[str, ...]]:
-    """(pipelines, stages): every recipe in conf/pipeline/, split by its ``is_stage`` flag. A new pipeline type is
-    one file there. Pipelines are ordered as the paper's table grows, by how many parts they train, then by name
-    (pp, sr_pp, mmt_seg, mmt_sr, fjl, ours)."""
-    recipes = {f.stem: OmegaConf.load(f).pipeline for f in sorted((CONF_DIR / "pipeline").glob("*.yaml"))}
+    """(pipelines, stages): the recipes split by their ``is_stage`` flag. Pipelines are ordered as the paper's
+    table grows, by how many parts they train, then by name (pp, sr_pp, mmt_seg, mmt_sr, fjl, ours, ...)."""
+    recipes = _RECIPE_FILES
     stages = tuple(name for name, r in recipes.items() if r.is_stage)
     pipelines = sorted((name for name, r in recipes.items() if not r.is_stage), key=lambda n: (len(recipes[n].train), n))
     return tuple(pipelines), stages
@@ -69,6 +82,8 @@ LOSS_TERMS: Mapping[str, LossTerm] = MappingProxyType({t.name: t for t in (
     LossTerm("adv", "disc", "non-saturating BCE through the discriminator (the paper's L_adv)"),
     LossTerm("boundary", "seg", "CE over the band around ground-truth boundaries, BF's tolerance wide (not in "
                                 "the paper: its discussion's fix for the weak BF)", side="seg"),
+    LossTerm("kd", "teacher", "KL divergence to a trained teacher's HR logits at pipeline.kd_temperature, "
+                              "times its square (Hinton et al. 2015; not in the paper)", side="seg"),
 )})
 CE = LossTerm("ce", "seg", "pixel-wise cross-entropy, weighted by alpha (the paper's L_ce)")
 
@@ -147,12 +162,19 @@ class StagePlan:
 STAGE_FORMAT = 2  # bump when stage artifacts change meaning: every key changes with it (2: PIL-exact degradation)
 
 
+# stage -> the roots it does not take from the run that needs it (``pipeline.not_inherited``: the teacher of a
+# distilled run is the paper-shaped Ours whatever generator the student has).
+NOT_INHERITED = {name: frozenset(r.get("not_inherited", [])) for name, r in _RECIPE_FILES.items()}
+
+
 def stage_overrides(run_overrides, stage: str, own_roots=frozenset()) -> list[str]:
     """The overrides a stage is composed with: the run's inherited ones, the stage, one device.
 
     ``own_roots`` (a stage run by name: the roots of its key parts, ``identity.key_roots``): the stage's own
-    recipe settings are kept too (`pipeline.weights.adv=0`), all but the `+pipeline=` choice itself."""
-    kept = [str(o) for o in run_overrides if override_root(o) in STAGE_INHERITED_ROOTS
+    recipe settings are kept too (`pipeline.weights.adv=0`), all but the `+pipeline=` choice itself. A stage's
+    ``pipeline.not_inherited`` roots are never taken from the run that needs it."""
+    inherited = STAGE_INHERITED_ROOTS - NOT_INHERITED.get(stage, frozenset())
+    kept = [str(o) for o in run_overrides if override_root(o) in inherited
             or (override_root(o) in own_roots and override_key(o) != "pipeline")]
     # A stage trains on one device: a DDP launch inside a run's stage resolution would re-enter it.
     return kept + [f"+pipeline={stage}", "trainer.devices=1"]
@@ -232,6 +254,12 @@ class Plan:
         for extra in ("disc", "afe"):
             if recipe.needs(extra):
                 parts[extra] = PartPlan("built", trains=extra == "disc")
+        if recipe.needs("teacher"):   # pipeline=ours_distilled: a trained model's logits, from its stage, frozen
+            teacher = str(p.get("teacher_from", ""))
+            if teacher not in STAGES:
+                raise ConfigError(f"pipeline.weights.kd > 0 needs a teacher stage: pipeline.teacher_from="
+                                  f"{teacher or None} is not one of the stages {STAGES}")
+            parts["teacher"] = PartPlan("stage", trains=False, stage=teacher)
         afe_stage = OmegaConf.select(cfg, "afe.from_stage", default=None) if "afe" in parts else None
         if afe_stage is not None:   # afe=hr_seg: the segmenter of that stage, frozen
             if afe_stage != STAGE_FOR_PART["seg"]:

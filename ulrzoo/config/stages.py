@@ -50,7 +50,7 @@ def ensure_stage(
     stage: str,
     run_overrides: list[str],
     cache_dir: str | Path,
-    train: Callable[[DictConfig, Path], dict],
+    train: Callable[[DictConfig, Path, list[str]], dict],
     retrain: bool = False,
     needed_by: str = "",
     own_roots: frozenset[str] = frozenset(),
@@ -82,7 +82,7 @@ def ensure_stage(
         log.info(f"stage {stage} [{key}]{why}: {reason}, training it now -> {stage_dir}")
         t0 = time.perf_counter()
         try:
-            train(cfg, stage_dir)
+            train(cfg, stage_dir, overrides)   # its overrides: a stage with stages of its own (ours_teacher) needs them
         except BaseException:  # Ctrl-C too: a folder without a checkpoint holds nothing to resume from
             if not has_checkpoint(stage_dir):
                 shutil.rmtree(stage_dir, ignore_errors=True)

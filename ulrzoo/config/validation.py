@@ -111,6 +111,7 @@ VALUE_RULES: tuple[tuple[str, Rule], ...] = (
     ("data.batch_size", integer(1)), ("data.eval_batch_size", integer(1, null=True)),
     ("data.num_workers", integer(0)), ("data.depth", BOOLEAN), ("data.seed", integer(0, 2**32 - 1)),
     ("pipeline.alpha", number(0.0, 1.0)), ("pipeline.weights.*", number(0.0)), ("pipeline.max_epochs", integer(0)),
+    ("pipeline.kd_temperature", number(0.0, low_open=True)),
     ("optim.lr", number(0.0, low_open=True)), ("optim.weight_decay", number(0.0)),
     ("optim.betas.*", number(0.0, 1.0, high_open=True)), ("optim.momentum", number(0.0)),
     ("disc.base_channels", integer(1)), ("disc.num_layers", integer(1)),

@@ -5,13 +5,20 @@ For a claim "A > B" (mIoU) the pairs are the runs of A and B with the same seed 
 Student's paired t-test (scipy.stats.ttest_rel), one-sided in the claim's direction:
 - holds: the mean difference is positive and p < ALPHA;
 - reversed: B beats A with p < ALPHA (the one-sided test the other way);
-- within seed noise: neither (with 2 pairs a t-test has 1 degree of freedom: only a large, steady gap shows);
+- equivalent within ±1 point: neither, and the equivalence test (TOST: two one-sided t-tests against
+  -MARGIN and +MARGIN) puts the difference inside ±MARGIN with p < ALPHA -- "no effect" as a measured statement;
+- undecided: none of these (too few seeds for the spread; ``seeds_needed`` says how many would do);
 - no pairs / one pair: not testable (a single seed says nothing about the noise).
+
+The same tests run on evaluations (`ulrzoo eval ckpt=RUN ...` folders) of the same runs, per evaluation data set:
+a larger test split of the same data (`data.splits.test=670`) takes the test set's sampling noise out of the
+seed spread without training anything again.
 """
 
 from __future__ import annotations
 
 import math
+import statistics
 from dataclasses import dataclass
 
 from scipy import stats
@@ -21,6 +28,9 @@ from ulrzoo.report.tables import OURS_ONLY, Cell, Column, Row, Table
 from ulrzoo.zoo.registry import ZooEntry, load_zoo
 
 ALPHA = 0.05
+MARGIN = 0.01          # one mIoU point: the smallest difference worth a claim, and the equivalence bound
+POWER = 0.80           # the power the seed count is chosen for (``seeds_needed``)
+MAX_SEEDS = 10         # the most seeds a claim gets at the quick scale (sweeps/sweep/claims.yaml)
 FAMILIES = ("fjl", "mmtseg", "mmtsr", "srpp", "pp")     # the paper's Table 3 ordering, best first
 
 def _zoo_backbones() -> tuple[str, ...]:
@@ -43,9 +53,11 @@ EXTENSIONS: tuple[tuple[str, str, str], ...] = (
     ("ours-boundary", "ours", "BF"), ("ours-boundary", "ours", "mIoU"),
     ("ours-boundary-df", "ours-df", "BF"), ("ours-boundary-df", "ours-df", "mIoU"),
 )
+PAPER_CLAIMS = tuple((a, b, "mIoU") for a, b in CLAIMS)
 COLUMNS = (Column("diff", "Δ (A - B)", 4, **OURS_ONLY), Column("diff_std", "std of Δ", 4, **OURS_ONLY),
            Column("pairs", "seed pairs", 0, **OURS_ONLY), Column("t", "t", 2, **OURS_ONLY),
-           Column("p", "p (one-sided)", 4, **OURS_ONLY))
+           Column("p", "p (one-sided)", 4, **OURS_ONLY), Column("p_tost", "p TOST (±1 pt)", 4, **OURS_ONLY),
+           Column("seeds_needed", "seeds for 80% power", 0, **OURS_ONLY))
 
 
 @dataclass(frozen=True)
@@ -61,6 +73,41 @@ class Verdict:
     t: float | None
     p: float | None      # one-sided, in the claim's direction
     verdict: str
+    p_tost: float | None = None       # the equivalence test's p at ±MARGIN
+    seeds_needed: int | None = None   # seed pairs for POWER at a MARGIN difference, given this spread
+    kind: str = "run"                 # "eval": on `ulrzoo eval` folders of the runs, not the runs' own test
+    images: int | None = None         # test images of each pair (the evaluations': their split size)
+
+
+def tost(diffs: list[float], margin: float = MARGIN) -> float | None:
+    """The p-value of the paired equivalence test (Schuirmann's two one-sided tests) that the mean difference lies
+    inside (-margin, +margin): the larger of the one-sided t-tests mean > -margin and mean < +margin. None below 2
+    pairs or with zero variance. scipy has no TOST, and statsmodels' (ttost_paired) is not a dependency for this."""
+    if len(diffs) < 2 or max(diffs) == min(diffs):
+        return None
+    above = stats.ttest_1samp(diffs, -margin, alternative="greater").pvalue
+    below = stats.ttest_1samp(diffs, margin, alternative="less").pvalue
+    return float(max(above, below))
+
+
+def power(n: int, sd: float, effect: float = MARGIN, alpha: float = ALPHA) -> float:
+    """The power of the one-sided paired t-test with n pairs to detect a true mean difference ``effect`` when the
+    differences have standard deviation ``sd``: P(t > t_(1-alpha, n-1)) under the noncentral t with
+    noncentrality effect / sd * sqrt(n)."""
+    if n < 2:
+        return 0.0
+    df = n - 1
+    critical = stats.t.ppf(1 - alpha, df)
+    return float(stats.nct.sf(critical, df, effect / sd * math.sqrt(n)))
+
+
+def seeds_needed(sd: float, effect: float = MARGIN, target: float = POWER, alpha: float = ALPHA,
+                 limit: int = 1000) -> int | None:
+    """The fewest seed pairs whose paired one-sided t-test reaches ``target`` power for ``effect`` at spread ``sd``
+    (None: more than ``limit``; a zero spread needs the minimum, 2)."""
+    if sd <= 0:
+        return 2
+    return next((n for n in range(2, limit + 1) if power(n, sd, effect, alpha) >= target), None)
 
 
 def paired_test(a: list[float], b: list[float]) -> tuple[float | None, float | None]:
@@ -75,7 +122,7 @@ def paired_test(a: list[float], b: list[float]) -> tuple[float | None, float | N
     return float(result.statistic), float(result.pvalue)
 
 
-def judge(diffs: list[float], t: float | None, p: float | None) -> str:
+def judge(diffs: list[float], t: float | None, p: float | None, p_tost: float | None = None) -> str:
     if len(diffs) < 2:
         return "not testable (fewer than 2 seeds with both methods)"
     if p is None:
@@ -86,14 +133,18 @@ def judge(diffs: list[float], t: float | None, p: float | None) -> str:
         return "holds"
     if 1 - p < ALPHA:   # the one-sided p of the opposite claim (continuous t: the two add up to 1)
         return "reversed"
-    return "within seed noise"
+    if p_tost is not None and p_tost < ALPHA:
+        return f"equivalent within ±{MARGIN * 100:g} point"
+    return "undecided"
 
 
 def verdicts(records: list[Record],
-             claims: tuple[tuple[str, str, str], ...] = tuple((a, b, "mIoU") for a, b in CLAIMS)) -> list[Verdict]:
-    """Every claim (better, worse, metric) that has runs of both sides, per (data, scale); the paper's by default."""
-    by_key: dict[tuple, Record] = {(r.name, r.data, r.scale): r for r in records if r.kind == "run"}
-    settings = sorted({(r.data, r.scale) for r in records if r.kind == "run"}, key=str)
+             claims: tuple[tuple[str, str, str], ...] = PAPER_CLAIMS,
+             kind: str = "run") -> list[Verdict]:
+    """Every claim (better, worse, metric) that has runs of both sides, per (data, scale); the paper's by default.
+    ``kind="eval"``: on the evaluations of the runs instead (per evaluation data set and scale)."""
+    by_key: dict[tuple, Record] = {(r.name, r.data, r.scale): r for r in records if r.kind == kind}
+    settings = sorted({(r.data, r.scale) for r in records if r.kind == kind}, key=str)
     out = []
     for better, worse, metric in claims:
         for data, scale in settings:
@@ -106,7 +157,11 @@ def verdicts(records: list[Record],
             xs, ys = [va[s] for s in seeds], [vb[s] for s in seeds]
             t, p = paired_test(xs, ys)
             diffs = [x - y for x, y in zip(xs, ys)]
-            out.append(Verdict(better, worse, metric, data, scale, tuple(diffs), t, p, judge(diffs, t, p)))
+            p_tost = tost(diffs)
+            needed = seeds_needed(statistics.stdev(diffs)) if len(diffs) >= 2 else None
+            sizes = {r.test.get("images") for r in (*a.runs, *b.runs) if r.seed in seeds}
+            out.append(Verdict(better, worse, metric, data, scale, tuple(diffs), t, p, judge(diffs, t, p, p_tost),
+                               p_tost, needed, kind, sizes.pop() if len(sizes) == 1 else None))
     return out
 
 
@@ -116,12 +171,15 @@ def claim_text(v: Verdict, zoo: dict[str, ZooEntry]) -> str:
     def label(name: str) -> str:
         return zoo[name].label if name in zoo else name
     metric = "" if v.metric == "mIoU" else f" ({v.metric})"
-    return f"{label(v.better)} > {label(v.worse)} [{v.scale}/{v.data}]{metric}"
+    where = f"{v.scale}/{v.data}" + ("" if v.kind == "run" else
+                                     f", eval on {v.images or 'mixed numbers of'} test images")
+    return f"{label(v.better)} > {label(v.worse)} [{where}]{metric}"
 
 
 def claims_table(records: list[Record], zoo: dict[str, ZooEntry]) -> Table | None:
     """The claims table, or None when no claim has runs of both of its methods."""
-    found = verdicts(records) + verdicts(records, EXTENSIONS)
+    found = [v for kind in ("run", "eval") for claims in (PAPER_CLAIMS, EXTENSIONS)
+             for v in verdicts(records, claims, kind)]
     if not found:
         return None
     rows = []
@@ -132,11 +190,17 @@ def claims_table(records: list[Record], zoo: dict[str, ZooEntry]) -> Table | Non
                  "diff_std": Cell(Stat.of([diff.std]) if diff is not None and diff.std is not None else None, None),
                  "pairs": Cell(Stat.of([len(v.diffs)]), None),
                  "t": Cell(Stat.of([v.t]) if v.t is not None and math.isfinite(v.t) else None, None),
-                 "p": Cell(Stat.of([v.p]) if v.p is not None else None, None)}
+                 "p": Cell(Stat.of([v.p]) if v.p is not None else None, None),
+                 "p_tost": Cell(Stat.of([v.p_tost]) if v.p_tost is not None else None, None),
+                 "seeds_needed": Cell(Stat.of([v.seeds_needed]) if v.seeds_needed is not None else None, None)}
         rows.append(Row(label, None, cells, data=v.data, scale=v.scale))
     caption = ("The paper's orderings, tested on our runs: Student's paired t-test over seeds (scipy.stats.ttest_rel, "
                f"one-sided in the claim's direction, alpha = {ALPHA}), the pairs being the two methods' runs with the "
                "same seed at the same data set and scale, on the test mIoU (or the metric in brackets). 'holds' / "
-               "'reversed': p < alpha one way or the other; 'within seed noise': neither. Not in the paper (it "
+               "'reversed': p < alpha one way or the other; 'equivalent within ±1 point': neither, and the "
+               f"equivalence test (TOST, two one-sided t-tests at ±{MARGIN}) has p < alpha; 'undecided': none of "
+               f"these. 'seeds for 80% power': the seed pairs a one-sided paired t-test needs to detect a {MARGIN} "
+               f"difference with {POWER:.0%} power at this claim's std of Δ (noncentral t). Rows '[..., eval on N test "
+               "images]' test the same runs' evaluations (`ulrzoo eval`) on a test split of N images. Not in the paper (it "
                "reports one run per method); the boundary term's rows test ulrzoo's own hypothesis.")
     return Table("claims", "Which of the paper's orderings hold beyond the seed noise", COLUMNS, rows, caption)

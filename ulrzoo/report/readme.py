@@ -13,7 +13,7 @@ from __future__ import annotations
 import shlex
 from pathlib import Path
 
-from ulrzoo.report.claims import ALPHA, Verdict, claim_text, verdicts
+from ulrzoo.report.claims import ALPHA, MARGIN, Verdict, claim_text, verdicts
 from ulrzoo.report.collect import Record, ReportInputError, Stat, display_path
 from ulrzoo.report.writers import DASH, fmt, fmt_stat
 from ulrzoo.zoo.registry import ZooEntry
@@ -127,6 +127,7 @@ def _orderings(found: list[Verdict], zoo: dict[str, ZooEntry]) -> list[str]:
         diff = Stat.of(list(v.diffs))
         gap = fmt(diff.mean, 4, signed=True) + (f" ± {fmt(diff.std, 4)}" if diff.std is not None else "")
         p = f", p = {v.p:.4f}" if v.p is not None else ""
+        p += f", TOST p = {v.p_tost:.4f}" if v.p_tost is not None and not v.verdict.startswith(("holds", "rev")) else ""
         return (f"- {claim_text(v, zoo)}: **{v.verdict}** "
                 f"(Δ mIoU {gap} over {len(v.diffs)} seed pair{'s' * (len(v.diffs) != 1)}{p})")
 
@@ -135,8 +136,9 @@ def _orderings(found: list[Verdict], zoo: dict[str, ZooEntry]) -> list[str]:
     rest = [v for v in found if v not in holds and v not in untested]
     tested = len(found) - len(untested)
     lines = ["", "## Which of the paper's orderings reproduce here", "",
-             f"Student's paired t-test over seeds on the test mIoU, one-sided, alpha = {ALPHA} "
-             "(`ulrzoo/report/claims.py`; the report's `claims` table has t and p).", "",
+             f"Student's paired t-test over seeds on the test mIoU, one-sided, alpha = {ALPHA}; where it decides "
+             f"neither way, the equivalence test (TOST) at ±{MARGIN} mIoU "
+             "(`ulrzoo/report/claims.py`; the report's `claims` table has t, p and the seeds 80% power needs).", "",
              f"Reproduce ({len(holds)} of {tested} tested):", "", *(map(line, holds) if holds else ["- none"]), "",
              f"Do not reproduce ({len(rest)} of {tested} tested):", "", *(map(line, rest) if rest else ["- none"])]
     if untested:

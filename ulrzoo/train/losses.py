@@ -28,6 +28,7 @@ __all__ = [
     "bce_logits",
     "discriminator_loss",
     "generator_adv_loss",
+    "distillation_kl",
     "cross_entropy",
     "combine",
     "check_finite",
@@ -206,6 +207,21 @@ def boundary_cross_entropy(logits: Tensor, target: Tensor, ignore_index: int = 2
     band = boundary_band(target, ignore_index, radius)
     per_pixel = F.cross_entropy(logits, target.long(), ignore_index=ignore_index, reduction="none")
     return (per_pixel * band).sum() / band.sum().clamp_min(1)
+
+
+def distillation_kl(student_logits: Tensor, teacher_logits: Tensor, temperature: float = 1.0) -> Tensor:
+    """Knowledge distillation (Hinton et al., 2015; not in the paper), per pixel: KL(teacher || student) between
+    the two class distributions softened by ``temperature``, summed over classes, averaged over every pixel
+    (the teacher has a distribution where the label is void too), times temperature^2 so that the gradient's
+    scale does not shrink as the temperature grows. Logits (B, C, H, W) of the same shape."""
+    if student_logits.shape != teacher_logits.shape:
+        raise ValueError(f"distillation_kl: student logits {tuple(student_logits.shape)} and teacher logits "
+                         f"{tuple(teacher_logits.shape)} differ; both must be at HR")
+    t = float(temperature)
+    log_student = F.log_softmax(student_logits / t, dim=1)
+    log_teacher = F.log_softmax(teacher_logits.detach() / t, dim=1)
+    kl = F.kl_div(log_student, log_teacher, reduction="none", log_target=True).sum(1)
+    return kl.mean() * t * t
 
 
 def combine(terms: Mapping[str, Tensor], weights: Mapping[str, float], alpha: float,

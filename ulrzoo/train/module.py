@@ -51,6 +51,8 @@ class ULRPipeline(L.LightningModule):
         seg: the segmenter (logits at the SR output size), or None (SR pretraining).
         disc: discriminator, RGB (num_classes=0) or segmentation-aware; None for non-GAN recipes.
         afe: frozen feature extractor for the feature / perceptual terms; None when unused.
+        teacher: a trained, frozen ``ULRModel`` (the ours_teacher stage) whose HR logits on the same input the
+            distillation term (kd) scores the student's against, at ``kd_temperature``; None when unused.
         use_depth: pass the depth frame of each sample to the segmenter (RGB-D backbones, data.depth=true).
         test_metric_args: extra TestMetrics arguments (lpips_weights, fid_weights: local backbone files).
         out_size: the label maps' size (``scale.hr``): ``ULRModel`` upsamples the logits to it when the SR image
@@ -75,10 +77,13 @@ class ULRPipeline(L.LightningModule):
         use_depth: bool = False,
         test_metric_args: dict | None = None,
         out_size: int | None = None,
+        teacher: nn.Module | None = None,
+        kd_temperature: float = 1.0,
     ) -> None:
         super().__init__()
         self.model = ULRModel(sr, seg, sr_in_size, use_depth=use_depth, out_size=out_size)
         self.disc, self.afe = disc, afe
+        self.teacher, self.kd_temperature = teacher, float(kd_temperature)
         self.recipe = recipe
         self.num_classes, self.ignore_index = num_classes, ignore_index
         self.optimizer = optimizer
@@ -88,10 +93,13 @@ class ULRPipeline(L.LightningModule):
             part = getattr(self, name)
             if part is not None and name not in recipe.train:
                 part.requires_grad_(False)
-        if afe is not None:
-            afe.requires_grad_(False)
+        for frozen in (afe, teacher):
+            if frozen is not None:
+                frozen.requires_grad_(False)
         if "seg" in recipe.train and seg is None:
             raise ValueError(f"recipe {recipe.name} trains 'seg' but no segmenter was given")
+        if "kd" in recipe.seg_weights and teacher is None:
+            raise ValueError(f"recipe {recipe.name} weights the distillation term (kd) but no teacher was given")
 
         metric_args = dict(num_classes=num_classes, ignore_index=ignore_index, count_background=count_background)
         self.scores_sr = not isinstance(sr, nn.Identity)
@@ -131,7 +139,7 @@ class ULRPipeline(L.LightningModule):
     # ---- frozen parts stay in eval mode (no BatchNorm statistics drift) ------------------------------
     def frozen_parts(self) -> list[nn.Module]:
         parts = [getattr(self, n) for n in ("sr", "seg") if getattr(self, n) is not None and n not in self.recipe.train]
-        return parts + ([self.afe] if self.afe is not None else [])
+        return parts + [m for m in (self.afe, self.teacher) if m is not None]
 
     def train(self, mode: bool = True):
         super().train(mode)
@@ -189,6 +197,10 @@ class ULRPipeline(L.LightningModule):
                 terms[name] = losses.generator_adv_loss(self.disc(sr_img, self._fake_condition(logits)))
         if "boundary" in self.recipe.seg_weights:
             terms["boundary"] = losses.boundary_cross_entropy(logits_hr, label, self.ignore_index)
+        if "kd" in self.recipe.seg_weights:
+            with torch.no_grad():
+                _, teacher_hr = self.teacher(self._input(batch), self._depth(batch))
+            terms["kd"] = losses.distillation_kl(logits_hr, teacher_hr, self.kd_temperature)
         return sr_img, logits, terms
 
     def training_step(self, batch: dict, batch_idx: int):
@@ -280,18 +292,23 @@ class ULRPipeline(L.LightningModule):
                 self.log(f"test/{key}", results[key])
         self.test_results = results
 
-    # ---- checkpoints hold what trains, not the frozen feature extractor (RADIO-g alone is > 1 GB) ------
+    # ---- checkpoints hold what trains, not the frozen extractor (RADIO-g alone is > 1 GB) or teacher --------
+    FROZEN_PREFIXES = ("afe.", "teacher.")
+
     def on_save_checkpoint(self, checkpoint: dict) -> None:
-        checkpoint["state_dict"] = {k: v for k, v in checkpoint["state_dict"].items() if not k.startswith("afe.")}
+        checkpoint["state_dict"] = {k: v for k, v in checkpoint["state_dict"].items()
+                                    if not k.startswith(self.FROZEN_PREFIXES)}
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
         checkpoint["state_dict"] = self.with_frozen_extractor(checkpoint["state_dict"])
 
     def with_frozen_extractor(self, state_dict: dict) -> dict:
-        """A checkpoint's state dict completed with this module's own (frozen) extractor weights."""
-        if self.afe is None:
-            return dict(state_dict)
-        return {**dict(state_dict), **{f"afe.{k}": v for k, v in self.afe.state_dict().items()}}
+        """A checkpoint's state dict completed with this module's own frozen parts' weights (extractor, teacher)."""
+        out = dict(state_dict)
+        for prefix, part in (("afe.", self.afe), ("teacher.", self.teacher)):
+            if part is not None:
+                out.update({f"{prefix}{k}": v for k, v in part.state_dict().items()})
+        return out
 
     # ---- what later runs reuse --------------------------------------------------------------------
     def export_weights(self) -> dict:

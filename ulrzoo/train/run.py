@@ -27,6 +27,7 @@ from ulrzoo.config.stages import StageRecord, ensure_stage
 from ulrzoo.config.validation import ConfigError, validate
 from ulrzoo.core.io import atomic_torch_save, atomic_write_bytes, atomic_write_json, atomic_write_text, safe_torch_load
 from ulrzoo.data.classes import CLASS_NAMES
+from ulrzoo.inference.checkpoint import load_checkpoint
 from ulrzoo.inference.model_file import run_identity, run_weights_file
 from ulrzoo.inference.parts import build_sr_part, instantiate_part
 from ulrzoo.metrics.efficiency import efficiency
@@ -75,6 +76,8 @@ def build_module(cfg: DictConfig, stages: dict[str, StageRecord], plan: Plan | N
         _load_part(afe.segmenter, "seg", stages["afe"])
     elif plan.builds("afe"):
         afe = instantiate_part(cfg.afe)
+    # pipeline=ours_distilled: the teacher stage's whole model (its weights.pt carries its own config), frozen
+    teacher = load_checkpoint(stages["teacher"].weights).model if plan.builds("teacher") else None
     return ULRPipeline(
         sr=sr, seg=seg, recipe=plan.recipe,
         disc=instantiate_part(cfg.disc) if plan.builds("disc") else None,
@@ -83,6 +86,7 @@ def build_module(cfg: DictConfig, stages: dict[str, StageRecord], plan: Plan | N
         count_background=bool(cfg.count_background), optimizer=instantiate(cfg.optim), use_depth=plan.use_depth,
         test_metric_args=dict(lpips_weights=cfg.metrics.lpips_weights, fid_weights=cfg.metrics.fid_weights),
         out_size=int(cfg.scale.hr),   # label maps at HR also when the SR image is smaller (sr=rrdb_native)
+        teacher=teacher, kd_temperature=float(cfg.pipeline.get("kd_temperature", 1.0)),
     )
 
 
