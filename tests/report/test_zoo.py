@@ -72,7 +72,7 @@ def _paper_rows() -> list[tuple[str, str, str, float, float, float]]:
 
 def test_zoo_file_validates_and_every_entry_composes():
     zoo = load_zoo()
-    assert len(zoo) == 37 and len(set(e.identity for e in zoo.values())) == 37
+    assert len(zoo) == 38 and len(set(e.identity for e in zoo.values())) == 38
     for entry in zoo.values():
         cfg = compose([*entry.overrides, f"zoo={entry.name}"])
         validate(cfg)
