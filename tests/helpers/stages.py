@@ -34,8 +34,9 @@ def fresh_teacher(cfg: DictConfig, overrides: list[str], folder: Path) -> dict:
     stage = plan.stage_plans()["teacher"]
     teacher_cfg = compose(list(stage.overrides))
     fresh = [*stage.overrides, *no_stage(teacher_cfg)]
-    module = build_module(compose(fresh), stages={})
+    fresh_cfg = compose(fresh)
+    module = build_module(fresh_cfg, stages={})
     weights = folder / f"{stage.name}-fresh" / "weights.pt"
     weights.parent.mkdir(parents=True, exist_ok=True)
-    atomic_torch_save(weights, run_weights_file(module.export_weights(), compose(fresh), fresh))
+    atomic_torch_save(weights, run_weights_file(module.export_weights(), fresh_cfg, fresh))
     return {"teacher": StageRecord(stage.name, stage.key, str(weights.parent), str(weights), "trained", 0.0)}

@@ -53,9 +53,9 @@ _RECIPE_FILES = {f.stem: _recipe_file(f.stem) for f in sorted((CONF_DIR / "pipel
 def _recipes() -> tuple[tuple[str, ...], tuple[str, ...]]:
     """(pipelines, stages): the recipes split by their ``is_stage`` flag. Pipelines are ordered as the paper's
     table grows, by how many parts they train, then by name (pp, sr_pp, mmt_seg, mmt_sr, fjl, ours, ...)."""
-    recipes = _RECIPE_FILES
-    stages = tuple(name for name, r in recipes.items() if r.is_stage)
-    pipelines = sorted((name for name, r in recipes.items() if not r.is_stage), key=lambda n: (len(recipes[n].train), n))
+    stages = tuple(name for name, r in _RECIPE_FILES.items() if r.is_stage)
+    pipelines = sorted((name for name, r in _RECIPE_FILES.items() if not r.is_stage),
+                       key=lambda n: (len(_RECIPE_FILES[n].train), n))
     return tuple(pipelines), stages
 
 
