@@ -10,6 +10,7 @@ import torch
 
 from ulrzoo.cli import bench
 from ulrzoo.config.compose import choices
+from ulrzoo.report.deploy import lead_rows, lead_text
 
 
 def _error_lines(text: str) -> list[str]:
@@ -62,5 +63,33 @@ def test_bench_deploy_runs_its_quick_form_with_a_trained_model(model_file, tmp_p
     assert all(r["ckpt"] == str(ckpt) and r["ms"] > 0 for r in trained)
     for r in trained:   # every fp32 backend agrees with eager on the trained model's test split; int8 nearly
         assert r["label_agreement"] == 1.0 if r["precision"] == "fp32" else r["label_agreement"] >= 0.9
+    test_frames = len(bench._frames(bench.random_model("quick")[0], "test", 8))
+    for r in random:    # random weights: the agreement on (at most 8) synthetic test frames, no mIoU
+        assert r["images"] == test_frames >= 1 and "mIoU" not in r and 0.9 <= r["label_agreement"] <= 1.0
+    assert random[0]["label_agreement"] == 1.0   # eager fp32 against itself
     printed = capsys.readouterr().out
     assert printed.count("onnx         int8") == 2 and f"results: {out / 'results.json'}" in printed
+    leads = [line for line in printed.splitlines() if line.startswith("lead, ")]
+    assert leads == [f"lead, {lead_text(r)}" for r in lead_rows(rows)] and len(leads) == 2
+
+
+def test_the_lead_is_the_fastest_backend_that_keeps_the_labels():
+    def r(model, backend, fps, agreement):
+        return {"model": model, "scale": "medium", "backend": backend, "precision": "fp32", "fps": fps,
+                "threads": 2, "label_agreement": agreement}
+    rows = [r("a", "eager", 10.0, 1.0), r("a", "onnx", 30.0, 0.999), r("a", "int8", 50.0, 0.98),
+            r("b", "eager", 5.0, 1.0), r("b", "onnx", 4.0, 1.0), r("c", "eager", 9.0, None)]
+    assert [(x["model"], x["backend"]) for x in lead_rows(rows)] == [("a", "onnx"), ("b", "eager")]
+    assert [x["backend"] for x in lead_rows(rows, min_agreement=0.95)] == ["int8", "eager"]
+    assert lead_text(rows[1]) == ("a [medium]: onnx fp32, 30.00 frames/s on 2 thread(s), labels 99.90% = fp32 "
+                                  "(the fastest that keeps >= 99.5%)")
+
+
+def test_a_trained_models_row_is_named_by_its_entry_and_what_it_changed():
+    zoo_run = ["+pipeline=ours", "+seg=deeplab", "sr=rrdb_native", "zoo=ours-native", "scale=medium", "seed=0",
+               "paths.output_dir=/tmp/o"]
+    assert bench._model_name({"zoo": "ours-native", "overrides": zoo_run}, "x") == "ours-native"
+    assert bench._model_name({"zoo": "ours-native", "overrides": [*zoo_run, "pipeline.max_epochs=8"]}, "x") == \
+        "ours-native (pipeline.max_epochs=8)"
+    assert bench._model_name({"zoo": None, "pipeline": "ours_teacher"}, "/c/ours_teacher-ab12") == "ours_teacher"
+    assert bench._model_name({}, "/runs/r1/weights.pt") == "weights.pt"

@@ -159,7 +159,8 @@ def test_claims_on_evaluations_of_the_runs_are_tested_apart(tmp_path):
             (folder / "results.json").write_text(json.dumps({**results, "eval": {"data": "synthetic"}}))
     records = collect([tmp_path]).records
     runs = {(v.better, v.worse): v for v in verdicts(records)}
-    evals = {(v.better, v.worse): v for v in verdicts(records, kind="eval")}
+    evals = {(v.better, v.worse): v for v in verdicts(records, kind="in_domain")}
+    assert verdicts(records, kind="eval") == []  # on the runs' own data set: not zero-shot
     assert set(evals) == {("ours", "fjl-deep")} and evals["ours", "fjl-deep"].images == 670
     assert evals["ours", "fjl-deep"].diffs == pytest.approx((0.02, 0.01, 0.02))
     assert evals["ours", "fjl-deep"].p == pytest.approx(paired_test(bigger["ours"], bigger["fjl-deep"])[1])

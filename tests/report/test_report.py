@@ -274,6 +274,19 @@ def test_eval_folders_fill_the_zeroshot_table6_grouped_by_eval_data(tmp_path):
     assert tables["table6"].title.startswith("Table 6: zero-shot")
 
 
+def test_evaluations_on_the_models_own_data_set_are_not_zero_shot(tmp_path):
+    """`ulrzoo eval` on the data set the model was trained on (a larger test split) is its own table, not
+    Table 6 with the paper's real-world numbers beside it."""
+    fake_run(tmp_path / "big", "fjl", "deeplab", zoo="fjl-deep", eval_data="synthetic", mIoU=0.27)
+    fake_run(tmp_path / "zs", "fjl", "deeplab", zoo="fjl-deep", eval_data="realworld", mIoU=0.21)
+    found = collect([tmp_path])
+    assert sorted((r.kind, r.data) for r in found.records) == [("eval", "realworld"), ("in_domain", "synthetic")]
+    tables = {t.name: t for t in build_tables(found.records, load_zoo())}
+    zs, own = to_markdown(tables["table6"]), to_markdown(tables["in_domain"])
+    assert md_value(zs, "FJL Deep", "mIoU") == "0.2100" and "synthetic" not in zs
+    assert md_value(own, "FJL Deep", "mIoU") == "0.2700" and md_value(own, "FJL Deep", "mIoU paper") == DASH
+
+
 def test_missing_metrics_are_dashes_in_every_writer(tmp_path):
     fake_run(tmp_path / "r", "pp", "deeplab", zoo="pp-deep", seconds=None)
     table = build_table(SPECS["table4"], collect([tmp_path]).records, load_zoo())
@@ -443,7 +456,8 @@ def test_table_files_carry_the_papers_numbers_and_old_ones_are_flagged(tmp_path,
     rc, _, err = run_report(runs, f"out={out}")
     assert rc == 0, err
     names = sorted(p.stem for p in (out / "tables").glob("*.md"))
-    assert names == sorted(["table3", "table4", "table5", "table6", "table8", "table11", "ours", "other", "zeroshot"])
+    assert names == sorted(["table3", "table4", "table5", "table6", "in_domain", "table8", "table11", "ours", "other",
+                            "zeroshot"])
     assert "zeroshot.md are from an older report" in err and "zeroshot is table6" in err
     titles = {n: (out / "tables" / f"{n}.md").read_text().splitlines()[0] for n in names if n.startswith("table")}
     assert titles == {"table3": "## Table 3: mIoU, mAcc and inference time",

@@ -40,6 +40,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from ulrzoo.cli.args import KeyValueArgs, boolean, run_main, translate_old_flags
 from ulrzoo.config.compose import choices
+from ulrzoo.config.identity import in_identity, override_key
 from ulrzoo.config.validation import compose, unwritable
 from ulrzoo.core.errors import CheckpointFormatError, ConfigError
 from ulrzoo.core.io import atomic_write_json
@@ -53,6 +54,7 @@ from ulrzoo.inference.model import ULRModel, upsample_input
 from ulrzoo.inference.parts import build_sr_part, instantiate_part
 from ulrzoo.metrics.efficiency import flops_per_image
 from ulrzoo.models.disc import Discriminator
+from ulrzoo.report.deploy import lead_rows, lead_text
 from ulrzoo.train import losses
 from ulrzoo.train.run import build_module
 from ulrzoo.zoo.registry import get_entry
@@ -308,10 +310,11 @@ DEPLOY_BACKENDS = (("eager", "fp32"), ("eager", "bf16"), ("torchscript", "fp32")
 
 
 def _frames(cfg, split: str, n: int) -> np.ndarray:
-    """n uint8 ULR frames (n, h, w, 3) of the config's data split, as its degradation makes them."""
+    """The first n (at most the split's size) uint8 ULR frames (n, h, w, 3) of the config's data split, as its
+    degradation makes them."""
     dataset = instantiate(cfg.data).whole_split_dataloader(split).dataset
     return np.stack([(dataset[i]["lr"].clamp(0, 1) * 255).round().to(torch.uint8).permute(1, 2, 0).numpy()
-                     for i in range(n)])
+                     for i in range(min(n, len(dataset)))])
 
 
 # The architectures `deploy=true` times with random weights: the paper's, and the native-16x16 Ours (not in the paper).
@@ -331,11 +334,24 @@ def random_model(scale: str, arch: str = "paper-shaped") -> tuple:
     return cfg, FrameModel(network, int(cfg.degrade.lr_size), ("labels", "logits"))
 
 
+def _model_name(run: dict, ckpt) -> str:
+    """A trained model's row name: its zoo entry and the identity overrides the entry has not got
+    ('ours-native (pipeline.max_epochs=8)'), else its pipeline (a stage: 'ours_teacher'), else the file's name."""
+    if not run.get("zoo"):
+        return run.get("pipeline") or Path(str(ckpt)).name
+    own = set(get_entry(run["zoo"]).overrides)
+    extra = [o for o in run.get("overrides") or [] if in_identity(o) and o not in own
+             and override_key(o) != "zoo"]
+    return run["zoo"] + (f" ({', '.join(extra)})" if extra else "")
+
+
 def deploy(scale: str | None, repeats: int, warmup: int, threads: int, ckpt: str | None = None,
-           arch: str = "paper-shaped", calibration: int = 8) -> list[dict]:
+           arch: str = "paper-shaped", calibration: int = 8, agreement_frames: int = 8) -> list[dict]:
     """Every backend x precision of one model at batch 1: ms/frame (median of `repeats` after `warmup`, the
-    backends taking turns), frames/s, GFLOP/frame, the ratio to eager fp32; with `ckpt` (a trained model, at
-    its own scale) also the label agreement with eager fp32, the mIoU and its change on its test split.
+    backends taking turns), frames/s, GFLOP/frame, the ratio to eager fp32, and the label agreement with eager
+    fp32. With `ckpt` (a trained model, at its own scale) the agreement, the mIoU and its change are on its test
+    split; without, the agreement is on `agreement_frames` frames of the scale's synthetic test split (random
+    weights: the precision's effect on the same network, no mIoU).
 
     Without `ckpt` the model is Ours with DeepLab at `scale` with random weights, in the architecture `arch` of
     DEPLOY_ARCHS: paper-shaped is the authors' (at the paper scale: 23-block RRDB on the 96x96 bicubic copy,
@@ -344,14 +360,16 @@ def deploy(scale: str | None, repeats: int, warmup: int, threads: int, ckpt: str
     if ckpt:
         loaded = load_checkpoint(ckpt)
         model, split = frame_model(loaded, ("labels", "logits")), load_split(loaded, "test")
+        frames, truth = split.frames, split.labels
         calib = load_split(loaded, "train", limit=calibration).frames
         scale = loaded.run.get("scale") or scale
-        name = loaded.run.get("zoo") or Path(str(ckpt)).name
+        name = _model_name(loaded.run, ckpt)
         arch = "native" if any(o.startswith("sr=rrdb_native") for o in loaded.run.get("overrides") or []) \
             else "paper-shaped"
     else:
         cfg, model = random_model(scale, arch)
-        split, calib, name = None, _frames(cfg, "train", calibration), f"ours ({arch}, random weights)"
+        calib, name = _frames(cfg, "train", calibration), f"ours ({arch}, random weights)"
+        frames, truth = _frames(cfg, "test", agreement_frames), None
     frame = calib[:1]
     runners = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -374,7 +392,7 @@ def deploy(scale: str | None, repeats: int, warmup: int, threads: int, ckpt: str
                 runner(frame)
                 times[key].append(time.perf_counter() - t)
         gflop = flops_per_image(model, torch.from_numpy(frame)) / 1e9
-        reference = run_batches(runners["eager", "fp32"], split.frames) if split is not None else None
+        reference = run_batches(runners["eager", "fp32"], frames)
         base = statistics.median(times["eager", "fp32"])
         rows = []
         for (backend, precision), runner in runners.items():
@@ -382,8 +400,7 @@ def deploy(scale: str | None, repeats: int, warmup: int, threads: int, ckpt: str
             row = {"model": name, "ckpt": str(ckpt) if ckpt else None, "arch": arch, "scale": scale,
                    "backend": backend, "precision": precision, "threads": threads, "repeats": repeats,
                    "ms": ms, "fps": 1000 / ms, "gflop": gflop, "speedup": 1000 * base / ms}
-            if reference is not None:
-                row |= compare(reference, run_batches(runner, split.frames), split.labels)
+            row |= compare(reference, run_batches(runner, frames), truth)
             rows.append(row)
     return rows
 
@@ -506,6 +523,8 @@ def _bench(args, argv: list[str]) -> int:
                       f"{r['ms']:>10.1f}{r['fps']:>10.2f}{r['gflop']:>8.1f}{r['speedup']:>14.2f}x{agree:>15}"
                       f"{miou:>8}{change:>13}", flush=True)
                 rows.append(r)
+        for lead in lead_rows(rows):
+            print(f"lead, {lead_text(lead)}")
         if args.out:
             print(f"results: {write_deploy_results(args.out, rows, _command(argv))}")
         return 0

@@ -75,7 +75,7 @@ class Verdict:
     verdict: str
     p_tost: float | None = None       # the equivalence test's p at ±MARGIN
     seeds_needed: int | None = None   # seed pairs for POWER at a MARGIN difference, given this spread
-    kind: str = "run"                 # "eval": on `ulrzoo eval` folders of the runs, not the runs' own test
+    kind: str = "run"                 # "in_domain" / "eval": on `ulrzoo eval` folders of the runs, not their test
     images: int | None = None         # test images of each pair (the evaluations': their split size)
 
 
@@ -142,7 +142,8 @@ def verdicts(records: list[Record],
              claims: tuple[tuple[str, str, str], ...] = PAPER_CLAIMS,
              kind: str = "run") -> list[Verdict]:
     """Every claim (better, worse, metric) that has runs of both sides, per (data, scale); the paper's by default.
-    ``kind="eval"``: on the evaluations of the runs instead (per evaluation data set and scale)."""
+    ``kind="in_domain"`` / ``"eval"``: on the runs' evaluations instead (on their own data set, e.g. a larger test
+    split / on another), per evaluation data set and scale."""
     by_key: dict[tuple, Record] = {(r.name, r.data, r.scale): r for r in records if r.kind == kind}
     settings = sorted({(r.data, r.scale) for r in records if r.kind == kind}, key=str)
     out = []
@@ -178,7 +179,7 @@ def claim_text(v: Verdict, zoo: dict[str, ZooEntry]) -> str:
 
 def claims_table(records: list[Record], zoo: dict[str, ZooEntry]) -> Table | None:
     """The claims table, or None when no claim has runs of both of its methods."""
-    found = [v for kind in ("run", "eval") for claims in (PAPER_CLAIMS, EXTENSIONS)
+    found = [v for kind in ("run", "in_domain", "eval") for claims in (PAPER_CLAIMS, EXTENSIONS)
              for v in verdicts(records, claims, kind)]
     if not found:
         return None

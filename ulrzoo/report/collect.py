@@ -82,11 +82,16 @@ class RunResult:
 
     @property
     def kind(self) -> str:
-        """'run' for a training/test run; 'eval' for a zero-shot evaluation folder; 'robust' for an evaluation
-        whose test frames another degradation made (`ulrzoo eval ... degrade_test=NAME`)."""
-        if not isinstance(self.results.get("eval"), dict):
+        """'run' for a training/test run; 'eval' for a zero-shot evaluation folder (another data set than the
+        model's); 'in_domain' for an evaluation on the model's own data set (e.g. a larger test split: not
+        zero-shot, so not Table 6's); 'robust' for an evaluation whose test frames another degradation made
+        (`ulrzoo eval ... degrade_test=NAME`)."""
+        block = self.results.get("eval")
+        if not isinstance(block, dict):
             return "run"
-        return "robust" if self.degrade_test else "eval"
+        if self.degrade_test:
+            return "robust"
+        return "in_domain" if block.get("data") == self.run.get("data") else "eval"
 
     @property
     def degrade_test(self) -> str | None:

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 from ulrzoo.report.collect import Record, ReportInputError, Stat, display_path
 from ulrzoo.zoo import registry
-from ulrzoo.zoo.registry import ZooEntry, entries_in
+from ulrzoo.zoo.registry import TABLES, ZooEntry, entries_in
 
 
 @dataclass(frozen=True)
@@ -90,7 +90,7 @@ class TableSpec:
     name: str
     title: str
     metrics: tuple[str, ...]
-    kind: str = "run"  # 'eval' for the zero-shot table
+    kind: str = "run"  # 'eval' for the zero-shot table, 'in_domain' for evaluations on the models' own data sets
     paper_setting: str = "SUN RGB-D test split (667 images) at paper scale."
     # Where our number of a column comes from when it is not the run's metric of that name (Table 8's mIoU is
     # zero-shot on the privacy set, as the paper's is); the paper's number is always keyed by the column.
@@ -109,6 +109,10 @@ SPECS = {  # keyed by the paper's table numbers (the order of the paper's table 
                         paper_setting="SUN RGB-D test split, RGB in [0,1]."),
     "table6": TableSpec("table6", "Table 6: zero-shot evaluation", ("mIoU", "mAcc"), kind="eval",
                         paper_setting="a real-world set of 90 images with NYU-style labels."),
+    "in_domain": TableSpec("in_domain", "Evaluations on the data set each model was trained on (not zero-shot)",
+                           ("mIoU", "mAcc"), kind="in_domain",
+                           paper_setting="the paper has no such evaluation (`ulrzoo eval` on the model's own data "
+                                         "set, e.g. a larger test split)."),
     "table8": TableSpec("table8", "Table 8: privacy-segmentation trade-off across input resolutions",
                         ("lr", "mIoU", "mAcc", "P_non"),
                         paper_setting="zero-shot on its privacy set (readability-aware prompt).",
@@ -200,12 +204,12 @@ def build_table(spec: TableSpec, records: list[Record], zoo: dict[str, ZooEntry]
         used = [r for r in mine if r.entry is None]
         rows_src = [(None, r) for r in used]
     else:
-        entries = entries_in(spec.name, zoo)
+        entries = entries_in(spec.name, zoo) if spec.name in TABLES else []  # in_domain: no zoo table
         rows_src = []
         for entry in entries:
             found = [r for r in mine if r.entry is not None and r.entry.name == entry.name]
             rows_src += [(entry, r) for r in found] or [(entry, None)]
-        if spec.kind == "eval":  # evaluations of methods outside the paper's zero-shot table
+        if spec.kind != "run":  # evaluations of methods outside the table's zoo entries
             rows_src += [(r.entry, r) for r in mine if r.entry is None or r.entry not in entries]
         used = [r for _, r in rows_src if r is not None]
     suffix = len({(r.scale, r.data) for r in used}) > 1
