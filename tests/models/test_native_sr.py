@@ -178,7 +178,7 @@ def test_checkpoint_round_trip_gives_the_modules_labels(native_run):
     assert loaded.model.sr_in_size == 8 and loaded.model.out_size == 32
     module = build_module(cfg, resolve_stages(cfg, over)).eval()
     best = torch.load(run_dir / "checkpoints" / "best.ckpt", map_location="cpu", weights_only=True)
-    module.load_state_dict(module.with_frozen_extractor(best["state_dict"]))
+    module.load_state_dict(module.with_frozen_parts(best["state_dict"]))
     frames = torch.from_numpy(load_split(loaded, "test").frames).permute(0, 3, 1, 2).float() / 255
     with torch.no_grad():
         sr, logits = module.model(frames)

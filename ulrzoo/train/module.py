@@ -293,21 +293,21 @@ class ULRPipeline(L.LightningModule):
         self.test_results = results
 
     # ---- checkpoints hold what trains, not the frozen extractor (RADIO-g alone is > 1 GB) or teacher --------
-    FROZEN_PREFIXES = ("afe.", "teacher.")
+    FROZEN = ("afe", "teacher")   # loaded from their own files, never trained here
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
-        checkpoint["state_dict"] = {k: v for k, v in checkpoint["state_dict"].items()
-                                    if not k.startswith(self.FROZEN_PREFIXES)}
+        prefixes = tuple(f"{name}." for name in self.FROZEN)
+        checkpoint["state_dict"] = {k: v for k, v in checkpoint["state_dict"].items() if not k.startswith(prefixes)}
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
-        checkpoint["state_dict"] = self.with_frozen_extractor(checkpoint["state_dict"])
+        checkpoint["state_dict"] = self.with_frozen_parts(checkpoint["state_dict"])
 
-    def with_frozen_extractor(self, state_dict: dict) -> dict:
+    def with_frozen_parts(self, state_dict: dict) -> dict:
         """A checkpoint's state dict completed with this module's own frozen parts' weights (extractor, teacher)."""
         out = dict(state_dict)
-        for prefix, part in (("afe.", self.afe), ("teacher.", self.teacher)):
-            if part is not None:
-                out.update({f"{prefix}{k}": v for k, v in part.state_dict().items()})
+        for name in self.FROZEN:
+            if (part := getattr(self, name)) is not None:
+                out.update({f"{name}.{k}": v for k, v in part.state_dict().items()})
         return out
 
     # ---- what later runs reuse --------------------------------------------------------------------

@@ -306,7 +306,7 @@ def _run(cfg: DictConfig, run_dir: Path, overrides: list[str], plan: Plan) -> di
             trainer.fit(module, datamodule=datamodule, ckpt_path=str(last) if last.exists() else None)
             best = ckpt.best_model_path or last_ckpt.last_model_path or (str(last) if last.exists() else None)
             if best:
-                module.load_state_dict(module.with_frozen_extractor(safe_torch_load(best)["state_dict"]))
+                module.load_state_dict(module.with_frozen_parts(safe_torch_load(best)["state_dict"]))
         t_fit = time.perf_counter() - t0
 
         t0 = time.perf_counter()
