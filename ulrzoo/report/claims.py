@@ -177,6 +177,11 @@ def claim_text(v: Verdict, zoo: dict[str, ZooEntry]) -> str:
     return f"{label(v.better)} > {label(v.worse)} [{where}]{metric}"
 
 
+def _cell(value: float | None) -> Cell:
+    """One number of ours (no paper value), or an empty cell."""
+    return Cell(Stat.of([value]) if value is not None else None, None)
+
+
 def claims_table(records: list[Record], zoo: dict[str, ZooEntry]) -> Table | None:
     """The claims table, or None when no claim has runs of both of its methods."""
     found = [v for kind in ("run", "in_domain", "eval") for claims in (PAPER_CLAIMS, EXTENSIONS)
@@ -187,13 +192,10 @@ def claims_table(records: list[Record], zoo: dict[str, ZooEntry]) -> Table | Non
     for v in found:
         label = f"{claim_text(v, zoo)}: {v.verdict}"
         diff = Stat.of(list(v.diffs))
-        cells = {"diff": Cell(diff, None),
-                 "diff_std": Cell(Stat.of([diff.std]) if diff is not None and diff.std is not None else None, None),
-                 "pairs": Cell(Stat.of([len(v.diffs)]), None),
-                 "t": Cell(Stat.of([v.t]) if v.t is not None and math.isfinite(v.t) else None, None),
-                 "p": Cell(Stat.of([v.p]) if v.p is not None else None, None),
-                 "p_tost": Cell(Stat.of([v.p_tost]) if v.p_tost is not None else None, None),
-                 "seeds_needed": Cell(Stat.of([v.seeds_needed]) if v.seeds_needed is not None else None, None)}
+        t = v.t if v.t is not None and math.isfinite(v.t) else None
+        cells = {"diff": Cell(diff, None), "diff_std": _cell(diff.std if diff is not None else None),
+                 "pairs": _cell(len(v.diffs)), "t": _cell(t), "p": _cell(v.p), "p_tost": _cell(v.p_tost),
+                 "seeds_needed": _cell(v.seeds_needed)}
         rows.append(Row(label, None, cells, data=v.data, scale=v.scale))
     caption = ("The paper's orderings, tested on our runs: Student's paired t-test over seeds (scipy.stats.ttest_rel, "
                f"one-sided in the claim's direction, alpha = {ALPHA}), the pairs being the two methods' runs with the "
